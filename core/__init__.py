@@ -1,0 +1,1 @@
+"""The engine: machines, kinematics, profiles, planner and simulated drives. No web, no threads."""
