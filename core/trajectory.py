@@ -106,19 +106,21 @@ def write_csv(
     q_cmd: np.ndarray | None = None,
     felt: np.ndarray | None = None,
     omega: np.ndarray | None = None,
+    g: np.ndarray | None = None,
 ) -> None:
     """Write trajectory CSV rows.
 
     `phase` holds names or PHASES codes; `q_cmd` (commanded joints) adds the simulate columns.
     g, gx, gy, gz and wx, wy, wz are computed from q, dq, ddq unless given as `felt` (N, 3) and
-    `omega` (N, 3): recorded telemetry passes the values the loop computed, so an export repeats
-    exactly what clients were sent.
+    `omega` (N, 3), and g as `g` (N,): recorded telemetry passes the values the loop computed, so
+    an export repeats exactly what clients were sent.
     """
     if felt is None:
         felt = kin.felt_g(machine, q, dq, ddq)
     if omega is None:
         omega = kin.felt_angular_velocity(machine, q, dq)
-    g = np.linalg.norm(felt, axis=-1)
+    if g is None:
+        g = np.linalg.norm(felt, axis=-1)
     names = [PHASES[int(p)] if not isinstance(p, str) else p for p in phase]
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow(csv_columns(machine.n_axes, commanded=q_cmd is not None))
