@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Collection
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -296,18 +297,44 @@ def machine_from_dict(data: object, *, source: str = "machine") -> Machine:
         raise InvalidInput(source, issues_from_validation(exc)) from None
 
 
-def issues_from_validation(exc: ValidationError) -> list[Issue]:
-    """Turn pydantic's errors into located issues (field path, value, rule)."""
+def issues_from_validation(
+    exc: ValidationError, *, union_tags: Collection[str] = ()
+) -> list[Issue]:
+    """Turn pydantic's errors into located issues (field path, value, rule).
+
+    `union_tags` are the tags of the model's discriminated unions: pydantic puts the tag into the
+    location (`segments.3.ramp.rate_g_s`) where a person expects `segments[3].rate_g_s`. A validator
+    that raises `InvalidInput` contributes its own issues, located under the validator's field.
+    """
     out = []
     for err in exc.errors(include_url=False):
-        loc = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in err["loc"])
-        loc = loc.replace(".[", "[")
+        loc = err["loc"]
+        parts = [
+            p
+            for i, p in enumerate(loc)
+            if not (p in union_tags and i > 0 and isinstance(loc[i - 1], int))
+        ]
+        where = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in parts)
+        where = where.replace(".[", "[")
+        cause = err.get("ctx", {}).get("error")
+        if isinstance(cause, InvalidInput):
+            out.extend(
+                Issue(field=_subfield(where, issue.field), value=issue.value, rule=issue.rule)
+                for issue in cause.issues
+            )
+            continue
         value = err.get("input")
         if isinstance(value, dict | list):
             value = None
         msg = err["msg"].removeprefix("Value error, ")
-        out.append(Issue(field=loc or "(root)", value=value, rule=msg))
+        out.append(Issue(field=where or "(root)", value=value, rule=msg))
     return out
+
+
+def _subfield(parent: str, child: str) -> str:
+    if not parent:
+        return child
+    return parent + child if child.startswith("[") else f"{parent}.{child}"
 
 
 def load_machine(spec: str | Path = "cfs") -> Machine:
