@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated, Literal
 
@@ -91,15 +92,15 @@ class Table(_Frozen):
         issues = []
         if t_s[0] != 0:
             issues.append(Issue("[0]", t_s[0], "must be 0: times count from the segment start"))
-        for k in np.flatnonzero(np.diff(t_s) < MIN_STEP_S) + 1:
-            issues.append(
-                Issue(
-                    f"[{k}]",
-                    t_s[k],
-                    f"must be at least {MIN_STEP_S:g} s above the time before it "
-                    f"({t_s[k - 1]:.6g} s): times strictly increase",
-                )
-            )
+        issues += _each(
+            np.flatnonzero(np.diff(t_s) < MIN_STEP_S) + 1,
+            lambda k: Issue(
+                f"[{k}]",
+                t_s[k],
+                f"must be at least {MIN_STEP_S:g} s above the time before it "
+                f"({t_s[k - 1]:.6g} s): times strictly increase",
+            ),
+        )
         if issues:
             raise InvalidInput("t_s", _capped(issues))
         return t_s
@@ -249,6 +250,14 @@ def _table_force_ends(seg: Table, name: str, constant: float, where: str) -> lis
 _MORE = "(more)"
 
 
+def _each(indices: np.ndarray, issue: Callable[[int], Issue]) -> list[Issue]:
+    """The issue of each offending index, made only for as many as an error will list."""
+    out = [issue(int(k)) for k in indices[:MAX_LISTED_ISSUES]]
+    if len(indices) > MAX_LISTED_ISSUES:
+        out.append(Issue(_MORE, len(indices) - MAX_LISTED_ISSUES, "further problems not listed"))
+    return out
+
+
 def _capped(issues: list[Issue]) -> list[Issue]:
     """At most MAX_LISTED_ISSUES issues, then one that counts the rest (merging earlier counts)."""
     listed = [i for i in issues if not i.field.endswith(_MORE)]
@@ -304,18 +313,22 @@ def check_against(profile: Profile, machine: Machine) -> list[Issue]:
                 )
         elif isinstance(seg, Table):
             g = np.asarray(seg.g)
-            for k in range(1, len(g)):
-                issues.extend(_g_range(f"{where}.g[{k}]", seg.g[k], machine))
+            outside = (g > machine.max_g) | (g < machine.min_baseline_g)
+            outside[0] = False  # g[0] is the current G, already checked where it was reached
+            issues += _each(
+                np.flatnonzero(outside),
+                lambda k, where=where, seg=seg: _g_range(f"{where}.g[{k}]", seg.g[k], machine)[0],
+            )
             slopes = np.abs(np.diff(g) / np.diff(np.asarray(seg.t_s)))
-            for k in np.flatnonzero(slopes > onset) + 1:
-                issues.append(
-                    Issue(
-                        f"{where}.g[{k}]",
-                        seg.g[k],
-                        f"{slopes[k - 1]:.6g} G/s from g[{k - 1}] is above this machine's max "
-                        f"onset of {onset:g} G/s",
-                    )
-                )
+            issues += _each(
+                np.flatnonzero(slopes > onset) + 1,
+                lambda k, where=where, seg=seg, slopes=slopes: Issue(
+                    f"{where}.g[{k}]",
+                    seg.g[k],
+                    f"{slopes[k - 1]:.6g} G/s from g[{k - 1}] is above this machine's max "
+                    f"onset of {onset:g} G/s",
+                ),
+            )
     issues.extend(_yaw_issues(profile, machine))
     return _capped(issues)
 

@@ -510,6 +510,13 @@ def ramp(to_g: float, rate: float) -> dict:
             "11 G is above this machine's max G of 10 G",
         ),
         (
+            cfs_profile({"type": "table", "t_s": [0, 1, 2], "g": [1.4, 1.05, 1.4]}),
+            CFS,
+            "segments[0].g[1]",
+            1.05,
+            "1.05 G is below this machine's lowest controllable G of 1.1 G",
+        ),
+        (
             cfs_profile({"type": "table", "t_s": [0, 1, 1.5], "g": [1.4, 6.4, 1.4]}),
             CFS,
             "segments[0].g[2]",
