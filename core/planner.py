@@ -1,0 +1,594 @@
+"""The planner: a G-profile and a machine in, a whole run sampled every 5 ms out.
+
+A run is spin-up from rest to the baseline (jerk-limited arm, gondola aligned), a short idle at
+baseline, the profile, a short idle, spin-down to rest. During the G-controlled part the arm speed
+gives the rounded command exactly (`core.arm`, `core.shaping`); roll and pitch come from the inverse
+for the profile's Gy and Gx (`core.kinematics.gimbal_angles`) and, on the SDT, the yaw program.
+Then every limit is checked on the whole run before anything moves: a plan either has no
+violations or it is refused with each of them.
+
+The same building blocks make the replans of the runner (`core.replan`): abort and hold.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core import kinematics as kin
+from core.arm import (
+    Settling,
+    arm_angle,
+    exact_g_speed,
+    k_of_g,
+    settle_landings,
+    smooth_change_duration,
+    smoothstep,
+    speed_on_curve,
+)
+from core.errors import Infeasible, InvalidInput, Unreachable, Violation
+from core.machine import Machine
+from core.profile import Piecewise, Profile, check_against, piecewise
+from core.shaping import RoundedCommand, round_corners
+from core.trajectory import NO_SEGMENT, PHASES, Trajectory
+
+SPINUP, PROFILE, HOLD, ABORT, ESTOP, SPINDOWN = (PHASES.index(p) for p in PHASES)
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Choices of the planner that are not machine limits."""
+
+    idle_before_s: float = 3.0
+    """Baseline idle between spin-up and the profile: the pilot settles, the gimbals reach the
+    profile's Gy/Gx, the SDT yaw program starts."""
+    idle_after_s: float = 2.0
+    spin_tangential_g: float = 0.25
+    """Largest tangential G during spin-up and spin-down (comfort, and a gentle gondola)."""
+    corner_window_s: float = 0.5
+    """A corner's rounding stays inside this window centred on it."""
+    corner_deviation_share: float = 0.95
+    """Share of the machine's max corner deviation a rounding may use (margin for rounding)."""
+    force_ramp_s: float = 1.5
+    """Time to bring Gy/Gx from aligned (0) to the profile's values, and back."""
+
+
+DEFAULT_SETTINGS = PlannerSettings()
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A planned run and everything known about it before it moves."""
+
+    machine: Machine
+    trajectory: Trajectory
+    violations: tuple[Violation, ...]
+    command: RoundedCommand | None
+    """The G command in run time, corners rounded (None for pieces without a profile)."""
+    profile: Profile | None = None
+    piecewise: Piecewise | None = None
+    profile_start: float = math.nan
+    """Run time at which the profile starts, s."""
+    profile_end: float = math.nan
+    steady_tail: bool = False
+    """The last sample is a steady state the runner may hold indefinitely (a hold)."""
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def feasible(self) -> bool:
+        return not self.violations
+
+    def require_feasible(self) -> Plan:
+        """This plan, or Infeasible with every violation."""
+        if self.violations:
+            raise Infeasible(list(self.violations))
+        return self
+
+
+# Building blocks: pieces of arm motion on a common 5 ms grid.
+
+
+@dataclass
+class Piece:
+    """Arm samples of one part of a run: speed w and acceleration dw per sample, with labels.
+
+    Pieces are concatenated; each one's first sample follows the previous piece's last one.
+    """
+
+    w: np.ndarray
+    dw: np.ndarray
+    phase: int
+    segment: np.ndarray | None = None
+    g_cmd: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.w)
+
+
+def spin_duration(machine: Machine, w_from: float, w_to: float, settings: PlannerSettings) -> float:
+    """Duration of a smoothstep arm speed change within the arm's limits and the comfort bound."""
+    arm = machine.axes[0].limits_rad
+    comfort = settings.spin_tangential_g * kin.STANDARD_GRAVITY / machine.a1
+    dt = machine.interpolation_period_s
+    duration = smooth_change_duration(
+        w_to - w_from, vel=min(arm.acc, comfort), acc=arm.jerk, jerk=math.inf, floor=10 * dt
+    )
+    return math.ceil(duration / dt) * dt
+
+
+def spin_piece(
+    machine: Machine, w_from: float, w_to: float, phase: int, settings: PlannerSettings
+) -> Piece:
+    """Arm speed from w_from to w_to along a quintic smoothstep (w', w'' zero at both ends).
+
+    Samples exclude the start (the previous piece's last sample) and include the end.
+    """
+    dt = machine.interpolation_period_s
+    duration = spin_duration(machine, w_from, w_to, settings)
+    n = round(duration / dt)
+    s, ds, _ = smoothstep(np.arange(1, n + 1) / n)
+    return Piece(w=w_from + (w_to - w_from) * s, dw=(w_to - w_from) * ds / duration, phase=phase)
+
+
+def g_piece(
+    machine: Machine,
+    command: RoundedCommand,
+    t: np.ndarray,
+    *,
+    settings: PlannerSettings,
+    w_start: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, list[Settling], list[Violation]]:
+    """Arm motion for the rounded command at sample times t (s, run time).
+
+    Exact G (`exact_g_speed`), then the arm's landings on plateaus and take-offs from them rounded
+    inside their corner windows (`settle_landings`; take-offs are landings in reversed time). The
+    arm starts on the radial curve of the command's first value (or at w_start) and ends on that
+    of its last. Returns (w, dw, the roundings, a violation for each landing that could not be
+    rounded within the corner deviation).
+    """
+    dt = machine.interpolation_period_s
+    g_ref, _, _ = command(t)
+    g_mid, _, _ = command(t[:-1] + 0.5 * dt)
+    w, dw = exact_g_speed(k_of_g(machine.a1, g_ref), k_of_g(machine.a1, g_mid), dt, w_start=w_start)
+    half = 0.5 * settings.corner_window_s
+    windows = [(c.t - half, c.t + half) for c in command.corners]
+    g_cmd = command.raw(t)
+    budget = machine.max_corner_deviation_g * settings.corner_deviation_share
+    rounded: list[Settling] = []
+    failed: list[float] = []
+    w, dw, done, missed = settle_landings(
+        t,
+        w,
+        dw,
+        a1=machine.a1,
+        g_cmd=g_cmd,
+        windows=windows,
+        max_deviation=budget,
+        soft=SOFT_LANDING,
+    )
+    rounded += done
+    failed += missed
+    back_w, back_dw, done, missed = settle_landings(
+        -t[::-1],
+        w[::-1],
+        -dw[::-1],
+        a1=machine.a1,
+        g_cmd=g_cmd[::-1],
+        windows=[(-hi, -lo) for lo, hi in windows],
+        max_deviation=budget,
+        soft=SOFT_LANDING,
+    )
+    w, dw = back_w[::-1], -back_dw[::-1]
+    rounded += [Settling(start=-s.end, end=-s.start, deviation=s.deviation) for s in done]
+    failed += [-x for x in missed]
+    violations = [
+        Violation(
+            quantity="settling",
+            value=float(x),
+            limit=budget,
+            t=float(x),
+            segment=NO_SEGMENT,
+            axis="arm",
+            detail="the arm cannot settle onto (or leave) this G plateau within the corner window "
+            "without a jerk step; lower the onset or offset rate next to this plateau",
+        )
+        for x in failed
+    ]
+    return w, dw, rounded, violations
+
+
+SOFT_LANDING = 1e-3
+"""rad/s^2: a landing whose last exact w' is below this is left as it is (its jerk step is
+smaller than the 5 ms samples resolve)."""
+
+
+def _fade(t: np.ndarray, start: float, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothstep from 0 (before start) to 1 (after start + duration), and its time derivative."""
+    if duration <= 0:
+        step = (t >= start).astype(float)
+        return step, np.zeros_like(t)
+    s, ds, _ = smoothstep((t - start) / duration)
+    return s, ds / duration
+
+
+def derivatives(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rate, acceleration and jerk of a sampled angle (second-order central differences)."""
+    v = np.gradient(x, dt, edge_order=2) if len(x) > 2 else np.zeros_like(x)
+    a = np.gradient(v, dt, edge_order=2) if len(x) > 2 else np.zeros_like(x)
+    j = np.gradient(a, dt, edge_order=2) if len(x) > 2 else np.zeros_like(x)
+    return v, a, j
+
+
+@dataclass(frozen=True)
+class StartState:
+    """Where a plan starts: joint positions, rates and accelerations (rad, rad/s, rad/s^2)."""
+
+    q: tuple[float, ...]
+    dq: tuple[float, ...]
+    ddq: tuple[float, ...]
+
+    @staticmethod
+    def at_rest(q: tuple[float, ...]) -> StartState:
+        zero = (0.0,) * len(q)
+        return StartState(q=tuple(q), dq=zero, ddq=zero)
+
+
+def assemble(
+    machine: Machine,
+    *,
+    t0: float,
+    w: np.ndarray,
+    dw: np.ndarray,
+    phase: np.ndarray,
+    segment: np.ndarray,
+    g_cmd: np.ndarray,
+    yaw_rate: np.ndarray | None,
+    gy: np.ndarray,
+    gx: np.ndarray,
+    start: StartState,
+    join_s: float,
+) -> tuple[Trajectory, list[Violation], dict]:
+    """Joints for every sample from the arm motion, yaw rate and wanted Gy/Gx; then the checks.
+
+    Roll and pitch follow the inverse; any difference between the start state's gimbal angles and
+    the inverse at the first sample (a gondola not quite at its aligned rest) is faded out over
+    `join_s` seconds. Returns the trajectory, its limit violations and the per-axis series used by
+    the report (jerk).
+    """
+    dt = machine.interpolation_period_s
+    n = len(w)
+    t = t0 + dt * np.arange(n)
+    violations: list[Violation] = []
+
+    q = np.empty((n, machine.n_axes))
+    dq = np.empty_like(q)
+    ddq = np.empty_like(q)
+    q[:, 0] = arm_angle(w, dw, dt, start.q[0])
+    dq[:, 0] = w
+    ddq[:, 0] = dw
+
+    yaw = np.zeros(n)
+    if machine.has_yaw:
+        rate = np.zeros(n) if yaw_rate is None else yaw_rate
+        rate_dot = np.gradient(rate, dt, edge_order=2) if n > 2 else np.zeros(n)
+        yaw = arm_angle(rate, rate_dot, dt, start.q[1])
+        yi = machine.index("yaw")
+        q[:, yi], dq[:, yi], ddq[:, yi] = yaw, rate, rate_dot
+
+    gx0, gy0 = kin.arm_frame_g(machine.a1, w, dw)
+    try:
+        roll, pitch = kin.gimbal_angles(gx0, gy0, gy, gx, yaw=yaw)
+    except Unreachable as exc:
+        i = exc.index[0] if exc.index else 0
+        violations.append(
+            Violation(
+                quantity=exc.quantity,
+                value=exc.wanted,
+                limit=exc.reachable[1],
+                t=float(t[i]),
+                segment=int(segment[i]),
+                detail=f"reachable range [{exc.reachable[0]:.3f}, {exc.reachable[1]:.3f}] G",
+            )
+        )
+        roll, pitch = kin.gimbal_angles(
+            gx0, gy0, np.clip(gy, -np.sqrt(1 + gx0**2), np.sqrt(1 + gx0**2)), 0.0 * gx, yaw=yaw
+        )
+    roll, pitch = np.unwrap(roll), np.unwrap(pitch)
+    fade, _ = _fade(t, t0, join_s)
+    ri, pi = machine.index("roll"), machine.index("pitch")
+    for index, angle in ((ri, roll), (pi, pitch)):
+        offset = start.q[index] - angle[0]
+        offset -= 2.0 * math.pi * round(offset / (2.0 * math.pi))
+        q[:, index] = angle + offset * (1.0 - fade)
+
+    jerk = np.empty_like(q)
+    for j in range(machine.n_axes):
+        if j == 0:
+            jerk[:, 0] = np.gradient(dw, dt, edge_order=2) if n > 2 else 0.0
+            continue
+        if machine.has_yaw and j == machine.index("yaw"):
+            jerk[:, j] = np.gradient(ddq[:, j], dt, edge_order=2) if n > 2 else 0.0
+            continue
+        dq[:, j], ddq[:, j], jerk[:, j] = derivatives(q[:, j], dt)
+    # The first sample is the start state itself: the plan continues what the machine does.
+    dq[0, 1:] = start.dq[1:]
+    ddq[0, 1:] = start.ddq[1:]
+
+    trajectory = Trajectory(
+        machine=machine,
+        t=t,
+        q=q,
+        dq=dq,
+        ddq=ddq,
+        phase=phase.astype(np.int8),
+        segment=segment.astype(np.int64),
+        g_cmd=g_cmd,
+    )
+    violations += check_limits(trajectory, jerk)
+    violations += check_peaks(trajectory)
+    return trajectory, violations, {"jerk": jerk}
+
+
+# Checks.
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) index ranges where mask is true."""
+    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+
+
+def _violations_of(
+    trajectory: Trajectory,
+    values: np.ndarray,
+    over: np.ndarray,
+    limit: np.ndarray | float,
+    *,
+    quantity: str,
+    axis: str | None,
+    detail: str = "",
+    scale: float = 1.0,
+) -> list[Violation]:
+    """One violation per stretch of samples where `over` is true, at the stretch's worst sample.
+
+    `limit` (scalar or per sample) is the bound crossed there; `scale` converts the engine's
+    units to those a person reads (degrees for the gimbal axes).
+    """
+    out = []
+    limits = np.broadcast_to(np.asarray(limit, dtype=float), values.shape)
+    for lo, hi in _runs(over):
+        worst = lo + int(np.argmax(np.abs(values[lo:hi] - limits[lo:hi])))
+        out.append(
+            Violation(
+                quantity=quantity,
+                value=float(values[worst]) * scale,
+                limit=float(limits[worst]) * scale,
+                t=float(trajectory.t[worst]),
+                segment=int(trajectory.segment[worst]),
+                axis=axis,
+                detail=detail,
+            )
+        )
+    return out
+
+
+def _beyond(values: np.ndarray, limit: float) -> np.ndarray:
+    """|values| above limit, past a rounding tolerance."""
+    return np.abs(values) > limit * (1.0 + 1e-9) + 1e-12
+
+
+def check_limits(trajectory: Trajectory, jerk: np.ndarray) -> list[Violation]:
+    """Every axis' position, velocity, acceleration and jerk limit, and the machine's max G."""
+    machine = trajectory.machine
+    out: list[Violation] = []
+    for j, axis in enumerate(machine.axes):
+        lim = axis.limits_rad
+        scale, unit = (1.0, "rad") if axis.name == "arm" else (180.0 / math.pi, "deg")
+        if not axis.continuous:
+            q = trajectory.q[:, j]
+            over = (q > lim.max + 1e-9) | (q < lim.min - 1e-9)
+            bound = np.where(q > lim.max, lim.max, lim.min)
+            out += _violations_of(
+                trajectory,
+                q,
+                over,
+                bound,
+                quantity="position",
+                axis=axis.name,
+                scale=scale,
+                detail="deg",
+            )
+        for quantity, values, limit, per in (
+            ("velocity", trajectory.dq[:, j], lim.vel, "/s"),
+            ("acceleration", trajectory.ddq[:, j], lim.acc, "/s^2"),
+            ("jerk", jerk[:, j], lim.jerk, "/s^3"),
+        ):
+            signed = np.copysign(limit, values)
+            out += _violations_of(
+                trajectory,
+                values,
+                _beyond(values, limit),
+                signed,
+                quantity=quantity,
+                axis=axis.name,
+                scale=scale,
+                detail=f"{unit}{per}",
+            )
+    g = trajectory.g
+    out += _violations_of(
+        trajectory,
+        g,
+        g > machine.max_g * (1.0 + 1e-12),
+        machine.max_g,
+        quantity="G",
+        axis=None,
+        detail="the machine's max G",
+    )
+    return out
+
+
+def check_peaks(trajectory: Trajectory) -> list[Violation]:
+    """Where the arm must turn from speeding up to slowing down off the radial curve, exact G has
+    no solution: the rising and falling solutions cross with w' of opposite signs (a peak held for
+    too short a time, or rates too steep for the curvature at the top)."""
+    dw = trajectory.ddq[:, 0]
+    # Jumps smaller than the arm's jerk limit times one period are what sampling shows of a
+    # smooth turn; larger ones are real.
+    step = trajectory.machine.axes[0].limits_rad.jerk * trajectory.dt
+    flips = np.flatnonzero((dw[:-1] > 0.0) & (dw[1:] < 0.0) & (dw[:-1] - dw[1:] > step)) + 1
+    out = []
+    for b in flips:
+        out.append(
+            Violation(
+                quantity="peak",
+                value=float(dw[b - 1] - dw[b]),
+                limit=0.0,
+                t=float(trajectory.t[b]),
+                segment=int(trajectory.segment[b]),
+                axis="arm",
+                detail="the arm acceleration would jump by this many rad/s^2: G falls right "
+                "after rising; hold the peak longer or lower the onset and offset rates",
+            )
+        )
+    return out
+
+
+# The whole run.
+
+
+def _force_command(
+    pw: Piecewise,
+    values: np.ndarray,
+    *,
+    start: float,
+    end: float,
+    settings: PlannerSettings,
+) -> RoundedCommand:
+    """Gy or Gx in run time: 0 outside the profile, ramped to the profile's value before it."""
+    lead = settings.force_ramp_s
+    edge = 0.5 * settings.corner_window_s
+    t = np.concatenate(([start - lead, start - edge], start + pw.t, [end + edge, end + lead]))
+    v = np.concatenate(([0.0, values[0]], values, [values[-1], 0.0]))
+    keep = np.concatenate(([True], np.diff(t) > 0))
+    return round_corners(t[keep], v[keep], max_deviation=np.inf, max_width=settings.corner_window_s)
+
+
+def yaw_ramp_duration(machine: Machine, rate: float) -> float:
+    """Time to bring the SDT yaw rate from 0 to `rate` (rad/s) within the yaw axis' limits."""
+    yaw = machine.axes[machine.index("yaw")].limits_rad
+    return smooth_change_duration(rate, vel=yaw.acc, acc=yaw.jerk, jerk=math.inf)
+
+
+def plan(
+    profile: Profile,
+    machine: Machine,
+    *,
+    start_q: tuple[float, ...] | None = None,
+    settings: PlannerSettings = DEFAULT_SETTINGS,
+) -> Plan:
+    """Plan a whole run of `profile` on `machine` from rest at `start_q` (default: park).
+
+    Raises InvalidInput when the profile breaks the machine's bounds (max G, onset, baseline,
+    yaw). Otherwise returns a Plan; `plan.violations` lists every limit the run would break.
+    """
+    issues = check_against(profile, machine)
+    if issues:
+        raise InvalidInput(f"profile {profile.name!r} on {machine.name}", issues)
+    dt = machine.interpolation_period_s
+    pw = piecewise(profile, return_rate_g_s=machine.default_offset_rate_g_s)
+    start = StartState.at_rest(machine.park() if start_q is None else tuple(start_q))
+    w_base = float(speed_on_curve(machine.a1, profile.baseline_g))
+
+    spinup = spin_piece(machine, 0.0, w_base, SPINUP, settings)
+    yaw_rate = math.radians(profile.yaw_rate_deg_s) if machine.has_yaw else 0.0
+    ramp_yaw = yaw_ramp_duration(machine, yaw_rate) if yaw_rate else 0.0
+    before = max(settings.idle_before_s, ramp_yaw + 0.5, settings.force_ramp_s + 0.5)
+    after = max(settings.idle_after_s, ramp_yaw + 0.5, settings.force_ramp_s + 0.5)
+    t_spun = len(spinup) * dt
+    t_start = dt * math.ceil((t_spun + before) / dt)
+    t_end = t_start + pw.duration
+    n_span = math.ceil((t_end + after - t_spun) / dt) + 1
+    span_t = t_spun + dt * np.arange(n_span)
+
+    command = round_corners(
+        t_start + pw.t,
+        pw.g,
+        max_deviation=settings.corner_deviation_share * machine.max_corner_deviation_g,
+        max_width=settings.corner_window_s,
+    )
+    w_span, dw_span, settlings, settle_violations = g_piece(
+        machine, command, span_t, settings=settings
+    )
+    spindown = spin_piece(machine, w_base, 0.0, SPINDOWN, settings)
+
+    # Samples: rest at t = 0, spin-up, the G-controlled span (its first sample is the spin-up's
+    # last, so it is dropped), spin-down.
+    w = np.concatenate(([0.0], spinup.w, w_span[1:], spindown.w))
+    dw = np.concatenate(([0.0], spinup.dw, dw_span[1:], spindown.dw))
+    n = len(w)
+    t = dt * np.arange(n)
+    in_profile = (t >= t_start - 1e-9) & (t <= t_end + 1e-9)
+    phase = np.where(t < t_start - 1e-9, SPINUP, np.where(in_profile, PROFILE, SPINDOWN))
+    rel = t - t_start
+    k = np.clip(np.searchsorted(pw.t, rel, side="right") - 1, 0, len(pw.segment) - 1)
+    segment = np.where(in_profile, pw.segment[k], NO_SEGMENT)
+    g_cmd = np.where(in_profile, np.interp(rel, pw.t, pw.g), np.nan)
+
+    rate = None
+    if machine.has_yaw:
+        up, _ = _fade(t, t_start - ramp_yaw, ramp_yaw)
+        down, _ = _fade(t, t_end, ramp_yaw)
+        rate = yaw_rate * (up - down)
+    forces = []
+    for values in (pw.gy, pw.gx):
+        if np.any(values != 0.0):
+            force = _force_command(pw, values, start=t_start, end=t_end, settings=settings)
+            forces.append(force(t)[0])
+        else:
+            forces.append(np.zeros(n))
+
+    trajectory, violations, series = assemble(
+        machine,
+        t0=0.0,
+        w=w,
+        dw=dw,
+        phase=phase,
+        segment=segment,
+        g_cmd=g_cmd,
+        yaw_rate=rate,
+        gy=forces[0],
+        gx=forces[1],
+        start=start,
+        join_s=t_spun,
+    )
+    for v in settle_violations:
+        i = min(int(np.searchsorted(trajectory.t, v.t)), len(trajectory) - 1)
+        violations.append(
+            Violation(
+                quantity=v.quantity,
+                value=v.value,
+                limit=v.limit,
+                t=v.t,
+                segment=int(trajectory.segment[i]),
+                axis=v.axis,
+                detail=v.detail,
+            )
+        )
+    return Plan(
+        machine=machine,
+        trajectory=trajectory,
+        violations=tuple(violations),
+        command=command,
+        profile=profile,
+        piecewise=pw,
+        profile_start=t_start,
+        profile_end=t_end,
+        extras={
+            "jerk": series["jerk"],
+            "gy": forces[0],
+            "gx": forces[1],
+            "settlings": settlings,
+        },
+    )
