@@ -383,7 +383,8 @@ class AxisDrive:
         """One servo period with an explicit set-point, bypassing the interpolator (tests, tuning).
 
         `acceleration_ff` is held over the step as the feed-forward into the velocity loop's
-        output. Counts as a fresh set-point. Outside OPERATION_ENABLED it is ignored.
+        output. Counts as a fresh set-point. Outside OPERATION_ENABLED the set-point is ignored
+        and the step does what the state does (brake, hold, or stand still).
         """
         if self._state is _OE:
             self._age = 0
