@@ -139,26 +139,37 @@ def _pack_one_by_one(
 
 
 def _problem(frame: Frame, n_axes: int) -> str | None:
-    """What stops a frame from being stored, or None. Checked in the writer, not in append()."""
+    """What stops a frame from being stored, or None. Checked in the writer, not in append().
+
+    The common case is tested first with cheap comparisons; the reasons are worked out only for
+    a frame that fails them (ABC isinstance checks cost more than the rest of packing).
+    """
     if not isinstance(frame, Frame):
         return f"not a Frame but {type(frame).__name__}"
     if frame.phase not in _PHASE_CODE:
         return f"phase {frame.phase!r} is not one of {', '.join(PHASES)} or None"
     if frame.state not in _STATE_CODE:
         return f"state {frame.state!r} is not one of {', '.join(RUN_STATES)}"
-    if not (isinstance(frame.seq, Integral) and -_INT64 <= frame.seq < _INT64):
+    if not _integer(frame.seq, _INT64):
         return "seq must be a 64-bit integer"
-    if not (isinstance(frame.segment, Integral) and -_INT32 <= frame.segment < _INT32):
+    if not _integer(frame.segment, _INT32):
         return f"segment {frame.segment!r} must be a 32-bit integer"
-    for name in ("q", "dq", "ddq", "q_cmd"):
-        if len(getattr(frame, name)) != n_axes:
-            return f"{name} has {len(getattr(frame, name))} joints, the run's machine {n_axes}"
-    for name in ("w", "coupling"):
-        if len(getattr(frame, name)) != 3:
-            return f"{name} has {len(getattr(frame, name))} components, not 3"
+    joints = (frame.q, frame.dq, frame.ddq, frame.q_cmd)
+    if any(len(j) != n_axes for j in joints):
+        counts = ", ".join(f"{len(j)}" for j in joints)
+        return f"q, dq, ddq, q_cmd have {counts} joints; the run's machine has {n_axes}"
+    if len(frame.w) != 3 or len(frame.coupling) != 3:
+        return f"w and coupling need 3 components, not {len(frame.w)} and {len(frame.coupling)}"
     if not math.isfinite(frame.t):
         return f"t = {frame.t!r} is not a finite time"
     return None
+
+
+def _integer(value: object, bound: int) -> bool:
+    """A signed integer that fits in a field of +-bound (numpy integers included)."""
+    if type(value) is not int and not isinstance(value, Integral):
+        return False
+    return -bound <= value < bound
 
 
 def encode(records: np.ndarray) -> bytes:

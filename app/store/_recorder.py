@@ -30,8 +30,10 @@ from . import _codec
 from ._records import G_THRESHOLDS, utc_now
 from ._schema import transaction
 
-MAX_BATCH_FRAMES = 2000
-"""Largest batch per transaction (10 s at 200 Hz) when a backlog is written out."""
+MAX_BATCH_FRAMES = 400
+"""Largest batch per transaction (2 s at 200 Hz) when a backlog is written out. Packing one holds
+the GIL for about 1-2 ms, well inside the 5 ms switch interval, so the real-time thread never
+waits long for the interpreter while the writer catches up."""
 
 _INSERT = (
     "INSERT INTO telemetry (run_id, first, n, t_min, t_max, frames, alarms)"
