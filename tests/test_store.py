@@ -586,6 +586,12 @@ def wait_for(predicate, timeout_s: float = 10.0) -> None:
         time.sleep(0.01)
 
 
+def settled(recorder, appended: int) -> bool:
+    """Every appended frame has been written or has failed (none queued or in flight)."""
+    status = recorder.status()
+    return status.frames_written + status.frames_failed == appended
+
+
 def test_full_disk_is_reported_and_recording_resumes_when_space_returns(tmp_path):
     store = Store(tmp_path / "console.db", max_size_bytes=192 * 1024)
     filler = store.add_profile("filler", json.dumps({"pad": "x" * 60_000}))
@@ -593,7 +599,7 @@ def test_full_disk_is_reported_and_recording_resumes_when_space_returns(tmp_path
     recorder = store.recorder(run_id, flush_interval_s=0.05)
     frames = [frame_at(i) for i in range(6000)]
     results, longest = timed_appends(recorder, frames[:3000], pace=0.0002)
-    wait_for(lambda: recorder.status().frames_failed > 0 and recorder.status().pending == 0)
+    wait_for(lambda: settled(recorder, 3000))
     assert "database or disk is full" in recorder.status().last_error
     assert all(results) and longest < 0.05
     written = recorder.status().frames_written
@@ -666,12 +672,13 @@ def test_read_only_database_reads_work_and_writes_fail_clearly(tmp_path, what):
             store.mark_interrupted()
 
         recorder = store.recorder(open_run, flush_interval_s=0.05)
-        results, longest = timed_appends(recorder, frames, pace=0.0005)
-        wait_for(lambda: recorder.status().pending == 0 and recorder.error is not None)
+        # One malformed frame among them: each frame is counted as failed exactly once.
+        results, longest = timed_appends(recorder, [*frames, object()], pace=0.0005)
+        wait_for(lambda: settled(recorder, 301))
         assert recorder.error.startswith("cannot store telemetry")
         status = recorder.close()
         assert all(results) and longest < 0.05
-        assert status.frames_failed == 300 and status.frames_written == 0
+        assert status.frames_failed == 301 and status.frames_written == 0
         assert store.get_run(open_run).outcome is None
 
 

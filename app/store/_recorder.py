@@ -120,10 +120,13 @@ class Recorder:
         self._closing = False
         self._appended = 0
         self._dropped = 0
+        self._abandoned = 0
         self._written = 0
         self._failed = 0
         self._error: str | None = None
         self._last_error: str | None = None
+        self._conn: sqlite3.Connection | None = None
+        """The writer thread's own connection, opened (and re-tried) there."""
         self._stop = threading.Event()
         self._thread = threading.Thread(
             target=self._run, name=f"telemetry-writer-run-{run_id}", daemon=True
@@ -150,13 +153,13 @@ class Recorder:
 
     @property
     def frames_lost(self) -> int:
-        return self._dropped + self._failed
+        return self._dropped + self._abandoned + self._failed
 
     def status(self) -> RecorderStatus:
         return RecorderStatus(
             frames_appended=self._appended,
             frames_written=self._written,
-            frames_dropped=self._dropped,
+            frames_dropped=self._dropped + self._abandoned,
             frames_failed=self._failed,
             pending=len(self._pending),
             error=self._error,
@@ -169,8 +172,9 @@ class Recorder:
         self._stop.set()
         self._thread.join(timeout_s)
         if not self._thread.is_alive():
-            # Frames that slipped in after the writer's last look are counted, never hidden.
-            self._dropped += len(self._pending)
+            # Frames that slipped in after the writer's last look are counted, never hidden (in
+            # their own counter: `_dropped` belongs to the producer thread).
+            self._abandoned = len(self._pending)
             self._pending.clear()
         return self.status()
 
@@ -183,35 +187,46 @@ class Recorder:
     # Writer thread.
 
     def _run(self) -> None:
-        conn: sqlite3.Connection | None = None
         while True:
             stopping = self._stop.wait(self._flush_interval_s)
             while self._pending:
                 count = min(len(self._pending), MAX_BATCH_FRAMES)
-                frames = [self._pending.popleft() for _ in range(count)]
-                try:
-                    conn = conn or self._connect()
-                    self._write(conn, frames)
-                except sqlite3.Error as exc:
-                    self._fail(len(frames), f"cannot store telemetry: {exc}")
-                except Exception as exc:  # a bug must not stop recording of later frames
-                    self._fail(len(frames), f"telemetry writer error: {exc!r}")
+                self._store([self._pending.popleft() for _ in range(count)])
             if stopping:
                 break
-        if conn is not None:
-            self._store_losses(conn)
-            conn.close()
+        if self._conn is not None:
+            self._store_losses(self._conn)
+            self._conn.close()
 
-    def _write(self, conn: sqlite3.Connection, frames: list[Frame]) -> None:
-        packed = _codec.pack(frames, self._n_axes)
+    def _store(self, frames: list[Frame]) -> None:
+        """Store one batch; every frame ends up counted as written or failed, exactly once."""
+        try:
+            packed = _codec.pack(frames, self._n_axes)
+        except Exception as exc:  # a bug must not stop the recording of later frames
+            self._fail(len(frames), f"telemetry writer error: {exc!r}")
+            return
         if packed.rejected:
             self._fail(
                 len(packed.rejected),
                 f"{len(packed.rejected)} malformed frame(s) not stored, e.g. {packed.rejected[0]}",
             )
-        records = packed.records
-        if not len(records):
+        if not len(packed.records):
             return
+        try:
+            if self._conn is None:
+                self._conn = self._connect()
+            self._write(self._conn, packed)
+        except sqlite3.Error as exc:
+            self._fail(len(packed.records), f"cannot store telemetry: {exc}")
+        except Exception as exc:  # as above
+            self._fail(len(packed.records), f"telemetry writer error: {exc!r}")
+        else:
+            if not packed.rejected:
+                self._error = None
+
+    def _write(self, conn: sqlite3.Connection, packed: _codec.PackedFrames) -> None:
+        """The batch and the run's new summary, in one transaction."""
+        records = packed.records
         totals = self._totals.plus(records)
         lost = self._lost_before + self._dropped + self._failed
         with transaction(conn):
@@ -242,8 +257,6 @@ class Recorder:
         self._totals = totals
         self._lost_stored = lost
         self._written += len(records)
-        if not packed.rejected:
-            self._error = None
 
     def _store_losses(self, conn: sqlite3.Connection) -> None:
         """Frames dropped after the last batch still reach the run's row (best effort)."""
