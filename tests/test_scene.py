@@ -343,10 +343,10 @@ def test_preview_scrubs_through_the_plan():
     k = dimensions(machine).arrow_m_per_g
     with SceneView(machine, trail_s=0.5) as v:
         v.preview(plan, title="spin-up")
-        assert v.publish() and v.mode == "timeline"
+        assert v.publish(None) and v.mode == "timeline"
         for i in (0, 57, 200, len(plan) - 1):
             v.controls.slider.value = float(plan.t[i])
-            v.publish()
+            v.publish(None)
             np.testing.assert_allclose(
                 world(v, v.nodes.links[-1].name), kin.link_frames(machine, plan.q[i])[-1], atol=1e-6
             )
@@ -360,7 +360,7 @@ def test_preview_scrubs_through_the_plan():
         head = kin.body_point_position(machine, plan.q, (0.0, 0.0, 0.0))
         np.testing.assert_allclose(segments[-1, 1], head[-1], atol=1e-5)
         assert abs(len(segments) - round(0.5 / machine.interpolation_period_s)) <= 1
-        assert not v.publish(), "the same sample is not sent twice"
+        assert not v.publish(None), "the same sample is not sent twice"
 
 
 def test_play_moves_the_slider_on_and_stops_at_the_end():
@@ -369,12 +369,12 @@ def test_play_moves_the_slider_on_and_stops_at_the_end():
     with SceneView(machine) as v:
         v.preview(plan)
         v.controls.play.value = True
-        v.publish()
+        v.publish(None)
         time.sleep(0.05)
-        v.publish()
+        v.publish(None)
         assert v.controls.time > plan.t[0]
         time.sleep(0.5)
-        v.publish()
+        v.publish(None)
         assert v.controls.time == pytest.approx(plan.t[-1])
         assert not v.controls.play.value
 
@@ -411,7 +411,7 @@ def test_replay_of_a_recorded_run():
     with SceneView(machine) as v:
         v.replay(plan.t, plan.q, plan.felt, plan.phase_names(), title="run 12")
         v.controls.slider.value = float(plan.t[150]) + 0.002  # between samples: the one before
-        v.publish()
+        v.publish(None)
         assert v.timeline.kind == "replay"
         np.testing.assert_allclose(
             world(v, v.nodes.links[-1].name), kin.link_frames(machine, plan.q[150])[-1], atol=1e-6

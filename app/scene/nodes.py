@@ -9,6 +9,7 @@ the trail are redrawn on every pose; everything else is static.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -142,8 +143,10 @@ class MachineScene:
             wxyz, position = dh_pose(angle + link.theta_offset, link.d, link.a, link.alpha)
             node.wxyz = wxyz
             node.position = position
+            _yield_gil()
         self.arrow.points = self.arrow_points(felt_g)
         self.arrow.colors = np.array(g_color(math.hypot(*felt_g)), dtype=np.uint8)
+        _yield_gil()
         self.label.text = text
 
     def draw_trail(self, points: np.ndarray) -> None:
@@ -154,6 +157,14 @@ class MachineScene:
         pts = np.asarray(points, dtype=np.float32)
         self.trail.points = np.stack([pts[:-1], pts[1:]], axis=1)
         self.trail.visible = True
+
+
+def _yield_gil() -> None:
+    # A pose costs about 0.4 ms of Python in viser's setters. Releasing the GIL between nodes lets
+    # the 5 ms loop thread, if it woke meanwhile, run at once instead of after the whole batch
+    # (its p99 lateness with the view at 30 Hz: 1.1 ms without, 0.5 ms with; bench_scene.py).
+    # The batch stays atomic for clients: viser holds it until the atomic context ends.
+    time.sleep(0)
 
 
 def _add_part(scene: viser.SceneApi, name: str, part: Part) -> viser.SceneNodeHandle:

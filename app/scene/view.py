@@ -71,7 +71,6 @@ class SceneView:
             self.server.gui.add_checkbox("Head trail", initial_value=True) if trail_s > 0 else None
         )
         self._lock = threading.RLock()
-        self._latest: Callable[[], Frame | None] | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._mode: ViewMode = "empty"
@@ -115,9 +114,10 @@ class SceneView:
         """Start the publisher thread; `latest()` returns the newest telemetry frame or None."""
         if self._thread is not None:
             raise RuntimeError("the scene publisher is already running")
-        self._latest = latest
         self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="scene-publisher", daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, args=(latest,), name="scene-publisher", daemon=True
+        )
         self._thread.start()
 
     def stop(self) -> None:
@@ -184,10 +184,10 @@ class SceneView:
                 self._controls.remove()
                 self._controls = None
 
-    def publish(self) -> bool:
-        """One update from the current source; True when a batch was sent. Live telemetry wins
-        while a run is active (state != idle) or when nothing is loaded; otherwise the timeline."""
-        frame = self._latest() if self._latest is not None else None
+    def publish(self, frame: Frame | None) -> bool:
+        """One update given the latest telemetry frame (what the publisher thread does at its
+        rate); True when a batch was sent. Live telemetry wins while a run is active (state !=
+        idle) or when nothing is loaded; otherwise the timeline is shown."""
         now = time.monotonic()
         elapsed, self._played_at = now - self._played_at, now
         with self._lock:
@@ -254,12 +254,12 @@ class SceneView:
         self._mode, self._drawn = mode, key
         self.publishes += 1
 
-    def _run(self) -> None:
+    def _run(self, latest: Callable[[], Frame | None]) -> None:
         period = 1.0 / self.rate_hz
         due = time.monotonic()
         while not self._stop.is_set():
             try:
-                self.publish()
+                self.publish(latest())
             except Exception as exc:  # a view fault must never stop the view, nor reach the loop
                 if str(exc) != self._last_error:
                     log.exception("scene publish failed")
