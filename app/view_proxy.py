@@ -16,10 +16,13 @@ WebSocket in both directions, after the console's own token check:
   from the page's own origin (no cross-site WebSocket hijacking).
 - the browser offers the subprotocol `viser-v<version>`; it is passed on to viser, and the
   connection is accepted with the one viser chose.
+- viser's share-URL requests are dropped: any viewer could otherwise have viser open a public
+  tunnel (share.viser.studio) to the view, past this authentication.
 
 Relays: HTTP with the standard library's `http.client` (in a worker thread; the page is one
 request); WebSocket upstream with the `websockets` package, which viser itself depends on (and
-which uvicorn uses for its WebSocket server), downstream with Starlette's WebSocket.
+which uvicorn uses for its WebSocket server), downstream with Starlette's WebSocket; msgspec
+(viser's own codec) to recognise share requests.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import http.client
 from collections.abc import Callable
 from urllib.parse import quote, urlsplit
 
+import msgspec
 import websockets
 from fastapi import APIRouter, FastAPI, Request, WebSocket
 from starlette.requests import HTTPConnection
@@ -45,6 +49,7 @@ TRY_AGAIN_LATER = 1013
 INTERNAL_ERROR = 1011
 _FORWARDED_HEADERS = ("content-type", "content-encoding", "last-modified", "etag")
 _UNSENDABLE_CLOSE_CODES = {1005, 1006, 1015}
+_SHARE_MESSAGES = (b"ShareUrlRequest", b"ShareUrlDisconnect")
 
 
 def mount_view(
@@ -92,7 +97,14 @@ def mount_view(
         response = Response(body, status_code=status, headers=headers)
         response.headers["cache-control"] = "no-store"
         if not from_cookie:
-            response.set_cookie(VIEW_COOKIE, token, httponly=True, samesite="strict", path=prefix)
+            response.set_cookie(
+                VIEW_COOKIE,
+                token,
+                httponly=True,
+                samesite="strict",
+                secure=request.url.scheme == "https",
+                path=prefix,
+            )
         return response
 
     async def relay(websocket: WebSocket) -> None:
@@ -163,6 +175,17 @@ def _fetch(
         conn.close()
 
 
+def _is_share_request(data: bytes) -> bool:
+    """A viser client message (msgpack map with a `type`) asking for a public share tunnel."""
+    if not any(name in data for name in _SHARE_MESSAGES):
+        return False
+    try:
+        kind = msgspec.msgpack.decode(data).get("type")
+    except (msgspec.DecodeError, AttributeError):
+        return False
+    return kind.encode() in _SHARE_MESSAGES if isinstance(kind, str) else False
+
+
 async def _refuse(websocket: WebSocket, offered: list[str], code: int, reason: str) -> None:
     # Accept first so the client sees the close code and reason; a browser that offered a
     # subprotocol drops a handshake that does not name one, hence echoing its first.
@@ -179,6 +202,8 @@ async def _pump(browser: WebSocket, viser_ws: ClientConnection) -> None:
             if message["type"] == "websocket.disconnect":
                 return
             data = message.get("bytes")
+            if data is not None and _is_share_request(data):
+                continue
             await viser_ws.send(data if data is not None else message["text"])
 
     async def down() -> None:

@@ -195,6 +195,37 @@ def test_websocket_relays_viser_messages_both_ways(console):
     asyncio.run(session())
 
 
+def test_share_url_requests_are_not_relayed(console, monkeypatch):
+    """Any viewer could otherwise make viser open a public tunnel past the token check."""
+    view = console.view
+    calls = []
+    monkeypatch.setattr(view.server, "request_share_url", lambda *a, **k: calls.append(a))
+
+    async def ask(url: str, headers: dict, position) -> None:
+        async with websockets.connect(
+            url, subprotocols=[SUBPROTOCOL], additional_headers=headers
+        ) as ws:
+            await ws.send(msgspec.msgpack.encode({"type": "ShareUrlRequest"}))
+            # A message after it arrives, so the one before would have too.
+            await ws.send(camera_message(position))
+            await asyncio.to_thread(
+                wait_for,
+                lambda: (
+                    [c.camera.position.tolist() for c in view.server.get_clients().values()]
+                    == [position]
+                ),
+            )
+        await asyncio.to_thread(wait_for, lambda: not view.server.get_clients())
+
+    # Straight to viser the request is honoured (the spy sees it) ...
+    asyncio.run(ask(f"ws://127.0.0.1:{view.port}", {}, [1.0, 2.0, 3.0]))
+    wait_for(lambda: len(calls) == 1)
+    # ... through the proxy it is not.
+    asyncio.run(ask(f"{console.ws}/view?token=observer-token", {}, [4.0, 5.0, 6.0]))
+    time.sleep(0.2)
+    assert len(calls) == 1
+
+
 def test_websocket_accepts_the_token_in_the_query(console):
     async def session() -> None:
         async with websockets.connect(

@@ -191,82 +191,66 @@ def machine_parts(machine: Machine, dims: Dimensions | None = None) -> tuple[Par
     """Every primitive of the machine, each in the frame of the link it moves with."""
     dims = dims or dimensions(machine)
     rest = kin.link_frames(machine, machine.park())
-    n = machine.n_axes
     roll_link = machine.index("roll") + 1
-    centre = rest[n][:3, 3]
+    centre = rest[machine.n_axes][:3, 3]
     roll_axis = rest[roll_link - 1][:3, 2]
     pitch_axis = rest[roll_link][:3, 2]
     s = dims.beam_section
-    parts: list[tuple[int, str, Shape, tuple[float, ...], np.ndarray, Rgb]] = []
+    parts: list[Part] = []
+
+    def add(link: int, name: str, shape: Shape, size: tuple, at_rest: np.ndarray, color: Rgb):
+        """A part given by its pose in the base frame at rest."""
+        parts.append(Part(name, link, shape, size, np.linalg.inv(rest[link]) @ at_rest, color))
 
     def bar(link: int, name: str, start: np.ndarray, end: np.ndarray) -> None:
-        length = float(np.linalg.norm(np.asarray(end) - np.asarray(start)))
+        length = float(np.linalg.norm(end - start))
         if length > 1e-9:
-            parts.append((link, name, "box", (s, s, length), pose_along(start, end), STEEL))
+            add(link, name, "box", (s, s, length), pose_along(start, end), STEEL)
 
     up = np.array([0.0, 0.0, 1.0])
-    radial = np.array([1.0, 0.0, 0.0])
-    column = dims.hub_radius
-    parts.append(
-        (
-            0,
-            "column",
-            "cylinder",
-            (column, -dims.ground_z),
-            pose_at(np.array([0.0, 0.0, dims.ground_z / 2.0]), z_axis=up),
-            STEEL,
-        )
+    origin = np.zeros(3)
+    column_centre = np.array([0.0, 0.0, dims.ground_z / 2.0])
+    add(
+        0,
+        "column",
+        "cylinder",
+        (dims.hub_radius, -dims.ground_z),
+        pose_at(column_centre, z_axis=up),
+        STEEL,
     )
-    parts.append((1, "hub", "cylinder", (column, 2.0 * s), pose_at(np.zeros(3), z_axis=up), STEEL))
-    tip = np.array([machine.a1, 0.0, 0.0])
-    # The roll ring hangs in a fork whose bearings sit on the roll axis either side of the gondola.
-    # On the CFS the fork is the end of the arm; on the SDT it stands on the yaw post, d2 high.
+    add(1, "hub", "cylinder", (dims.hub_radius, 2.0 * s), pose_at(origin, z_axis=up), STEEL)
+    # The roll ring hangs in a fork whose bearings sit on the roll axis either side of the gondola:
+    # on the CFS the fork ends the arm, on the SDT it stands on the yaw post, d2 above the arm.
     reach = dims.yoke_reach
+    tip = np.array([machine.a1, 0.0, 0.0])
     if machine.has_yaw:
         fork_link = machine.index("yaw") + 1
-        bar(1, "beam", np.zeros(3), tip)
-        back = centre - reach * up
-        bar(fork_link, "post", tip, back)
+        crossbar = centre - reach * up
+        bar(1, "beam", origin, tip)
+        bar(fork_link, "post", tip, crossbar)
     else:
         fork_link = 1
-        back = centre - reach * radial
-        bar(1, "beam", np.zeros(3), back)
+        crossbar = centre - reach * tip / machine.a1
+        bar(1, "beam", origin, crossbar)
+    ring_normal = np.cross(roll_axis, pitch_axis)
+    add(
+        roll_link,
+        "ring",
+        "ring",
+        (dims.ring_radius, dims.ring_tube),
+        pose_at(centre, z_axis=ring_normal),
+        RING,
+    )
     # The roll axis is the pilot's face-to-back line at rest: the bearings are before and behind.
     for side, sign in (("front", -1.0), ("back", 1.0)):
         bearing = centre + sign * reach * roll_axis
-        corner = back + sign * reach * roll_axis
-        bar(fork_link, f"fork_{side}", back, corner)
+        corner = crossbar + sign * reach * roll_axis
+        bar(fork_link, f"fork_{side}", crossbar, corner)
         bar(fork_link, f"arm_{side}", corner, bearing)
-    ring_normal = np.cross(roll_axis, pitch_axis)
-    parts.append(
-        (
-            roll_link,
-            "ring",
-            "ring",
-            (dims.ring_radius, dims.ring_tube),
-            pose_at(centre, z_axis=ring_normal),
-            RING,
-        )
-    )
-    for side, sign in (("front", -1.0), ("back", 1.0)):
-        parts.append(
-            (
-                roll_link,
-                f"roll_bearing_{side}",
-                "cylinder",
-                (1.5 * dims.ring_tube, reach - dims.ring_radius + dims.ring_tube),
-                pose_along(
-                    centre + sign * (dims.ring_radius - dims.ring_tube) * roll_axis,
-                    centre + sign * reach * roll_axis,
-                ),
-                RING,
-            )
-        )
-    out = [
-        Part(name, link, shape, size, np.linalg.inv(rest[link]) @ pose, color)
-        for link, name, shape, size, pose, color in parts
-    ]
-    return (*out, *_gondola_parts(machine, dims))
+        on_ring = centre + sign * (dims.ring_radius - dims.ring_tube) * roll_axis
+        size = (1.5 * dims.ring_tube, float(np.linalg.norm(bearing - on_ring)))
+        add(roll_link, f"roll_bearing_{side}", "cylinder", size, pose_along(on_ring, bearing), RING)
+    return (*parts, *_gondola_parts(machine, dims))
 
 
 def _gondola_parts(machine: Machine, dims: Dimensions) -> list[Part]:

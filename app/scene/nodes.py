@@ -17,7 +17,7 @@ import numpy as np
 import viser
 import viser.transforms as vtf
 
-from app.scene.layout import Dimensions, Part, Rgb, machine_parts, pilot_figure, ring_mesh
+from app.scene.layout import Dimensions, Part, Rgb, machine_parts, ring_mesh
 from core import kinematics as kin
 from core.machine import Machine
 
@@ -72,8 +72,7 @@ class MachineScene:
             _Link(math.radians(r.theta_offset_deg), r.d_m, r.a_m, math.radians(r.alpha_deg))
             for r in machine.dh
         )
-        figure = pilot_figure(machine)
-        self._head = figure.head
+        self._head = np.asarray(machine.body_points_m["head"], dtype=float)
         self.base = scene.add_frame(ROOT, show_axes=False)
         paths = [ROOT]
         links = []
@@ -81,8 +80,6 @@ class MachineScene:
             paths.append(f"{paths[-1]}/{name}")
             links.append(scene.add_frame(paths[-1], show_axes=False))
         self.links: tuple[viser.FrameHandle, ...] = tuple(links)
-        self.link_paths: tuple[str, ...] = tuple(paths)
-        """Node name of the base (index 0) and of every link frame (index i)."""
         self.parts = {
             part.name: _add_part(scene, f"{paths[part.link]}/{part.name}", part)
             for part in machine_parts(machine, dims)

@@ -64,6 +64,9 @@ class SceneView:
         self.rate_hz = rate_hz
         self.trail_s = trail_s
         self.server = viser.ViserServer(host=host, port=port, label=machine.name, verbose=False)
+        # No share button: a public tunnel would bypass the console's authentication (the proxy
+        # also drops share requests).
+        self.server.gui.configure_theme(show_share_button=False)
         self.nodes = MachineScene(self.server.scene, machine, self.dims)
         self._head_offset = machine.body_points_m["head"]
         self._set_camera()
@@ -153,15 +156,10 @@ class SceneView:
 
     def preview(self, trajectory: Trajectory, *, title: str = "planned run") -> None:
         """Load a plan to scrub through with the timeline slider while the machine is idle."""
-        if trajectory.machine.kind != self.machine.kind:
-            raise InvalidInput(
-                "preview",
-                [
-                    Issue(
-                        "machine", trajectory.machine.kind, f"this view shows a {self.machine.kind}"
-                    )
-                ],
-            )
+        if trajectory.machine != self.machine:
+            shown = self.machine.name
+            wrong = Issue("machine", trajectory.machine.name, f"this view shows {shown}")
+            raise InvalidInput("preview", [wrong])
         self._load(tl.from_trajectory(trajectory, title=title))
 
     def replay(
@@ -247,7 +245,7 @@ class SceneView:
         text: str,
         trail: np.ndarray,
     ) -> None:
-        shown = self.trail_s > 0 and self._trail_box is not None and self._trail_box.value
+        shown = self._trail_box is not None and self._trail_box.value
         with self.server.atomic():
             self.nodes.pose(q, felt, text)
             self.nodes.draw_trail(trail if shown else trail[:0])
@@ -301,7 +299,7 @@ class TimelineControls:
         step = float(np.min(np.diff(timeline.t))) if len(timeline.t) > 1 else 1.0
         self._folder = gui.add_folder("Plan" if timeline.kind == "plan" else "Replay")
         with self._folder:
-            self._title = gui.add_markdown(f"**{timeline.title}** ({timeline.end:.1f} s)")
+            gui.add_markdown(f"**{timeline.title}** ({timeline.end:.1f} s)")
             self.slider = gui.add_slider(
                 "t [s]",
                 min=timeline.start,
