@@ -432,8 +432,9 @@ def test_replay_rejects_bad_arrays_naming_them_and_keeps_what_was_loaded():
         assert fields == ["t[10]", "q", "phase[399]"]
         assert "orbit" in str(err.value)
         assert v.timeline.title == "kept"
-        with pytest.raises(InvalidInput, match="phase"):
-            v.replay(plan.t, plan.q, plan.felt, np.full(len(plan.t), 17))
+        for codes in (np.full(len(plan.t), 17), np.full(len(plan.t), np.nan), [None] * len(t)):
+            with pytest.raises(InvalidInput, match=r"phase\[0\]"):
+                v.replay(plan.t, plan.q, plan.felt, codes)
 
 
 def test_bad_settings_and_poses_are_refused():

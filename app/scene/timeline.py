@@ -112,10 +112,12 @@ def _phase_names(phase: Sequence[str] | np.ndarray, issues: list[Issue]) -> tupl
     names = []
     for i, p in enumerate(phase):
         if isinstance(p, str):
-            ok = p in PHASES
-            name = p
+            ok, name = p in PHASES, p
         else:
-            code = int(p)
+            try:
+                code = int(p)
+            except (TypeError, ValueError):
+                code = -1
             ok = code == p and 0 <= code < len(PHASES)
             name = PHASES[code] if ok else str(p)
         if not ok:
