@@ -355,11 +355,16 @@ def test_preview_scrubs_through_the_plan():
             phase = plan.phase_names()[i]
             assert v.nodes.label.text.startswith(f"plan t = {plan.t[i]:.2f} s")
             assert v.nodes.label.text.endswith(phase)
-        # Trail: the head over the last 0.5 s of plan time, ending at the current sample.
+        # Trail: planned head positions over the last 0.5 s, about one per publish (30 Hz),
+        # ending at the current sample.
         segments = v.nodes.trail.points
+        path = np.concatenate([segments[:, 0], segments[-1:, 1]])
         head = kin.body_point_position(machine, plan.q, (0.0, 0.0, 0.0))
-        np.testing.assert_allclose(segments[-1, 1], head[-1], atol=1e-5)
-        assert abs(len(segments) - round(0.5 / machine.interpolation_period_s)) <= 1
+        at = [int(np.argmin(np.linalg.norm(head - p, axis=1))) for p in path]
+        np.testing.assert_allclose(path, head[at], atol=1e-5)
+        assert at[-1] == len(plan) - 1 and plan.t[-1] - plan.t[at[0]] <= 0.5 + 1e-9
+        assert np.all(np.diff(plan.t[at]) > 0) and np.all(np.diff(plan.t[at]) <= 1 / 30 + 0.005)
+        assert plan.t[-1] - plan.t[at[0]] > 0.5 - machine.interpolation_period_s
         assert not v.publish(None), "the same sample is not sent twice"
 
 

@@ -45,10 +45,12 @@ class Timeline:
         i = int(np.searchsorted(self.t, time, side="right")) - 1
         return min(max(i, 0), len(self.t) - 1)
 
-    def window(self, i: int, seconds: float) -> slice:
-        """Samples from `seconds` before sample i up to and including it."""
+    def trail(self, i: int, seconds: float, *, spacing_s: float) -> np.ndarray:
+        """Head positions (M, 3) from `seconds` before sample i up to it, one every `spacing_s`
+        (about the live trail's density), from the window's first sample to exactly sample i."""
         first = int(np.searchsorted(self.t, self.t[i] - seconds, side="left"))
-        return slice(first, i + 1)
+        picked = np.searchsorted(self.t, np.arange(self.t[i], self.t[first], -spacing_s))
+        return self.head[np.unique(np.clip(np.append(picked, first), first, i))]
 
 
 def from_trajectory(trajectory: Trajectory, *, title: str) -> Timeline:

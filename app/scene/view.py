@@ -232,7 +232,7 @@ class SceneView:
             f"{timeline.kind} t = {timeline.t[i]:.2f} s | {np.linalg.norm(felt):.2f} G | "
             f"Gz {felt[2]:+.2f} | {timeline.phase[i]}"
         )
-        trail = timeline.head[timeline.window(i, self.trail_s)]
+        trail = timeline.trail(i, self.trail_s, spacing_s=1.0 / self.rate_hz)
         self._draw("timeline", key, timeline.q[i], felt, text, trail)
         return True
 
