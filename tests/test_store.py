@@ -597,13 +597,18 @@ def test_full_disk_is_reported_and_recording_resumes_when_space_returns(tmp_path
     filler = store.add_profile("filler", json.dumps({"pad": "x" * 60_000}))
     run_id = store.create_run("Lt. Full", "ror-9g", "{}", CFS, started_by="instructor")
     recorder = store.recorder(run_id, flush_interval_s=0.05)
-    frames = [frame_at(i) for i in range(6000)]
-    results, longest = timed_appends(recorder, frames[:3000], pace=0.0002)
+    frames = [frame_at(i) for i in range(3400)]
+    # The first 150 frames fit (about 45 kB are left); the next ones fill the database.
+    results, longest = timed_appends(recorder, frames[:150])
+    wait_for(lambda: settled(recorder, 150))
+    assert recorder.status().frames_written == 150 and recorder.error is None
+    more, slowest = timed_appends(recorder, frames[150:3000], pace=0.0002)
+    results, longest = results + more, max(longest, slowest)
     wait_for(lambda: settled(recorder, 3000))
     assert "database or disk is full" in recorder.status().last_error
     assert all(results) and longest < 0.05
     written = recorder.status().frames_written
-    assert 0 < written < 3000 and recorder.frames_lost == 3000 - written
+    assert 150 <= written < 3000 and recorder.frames_lost == 3000 - written
 
     # Reads still work and show what was stored; other writes fail clearly.
     kept = [frames[i] for i in store.run_series(run_id).seq.tolist()]

@@ -9,7 +9,8 @@
   `run_series` reads arrays back (decimated on request), `run_alarms` the alarm changes.
 
 Modules: `_schema` (file, connections, tables), `_codec` (frames <-> stored batches), `_recorder`
-(the writer thread), `_records` (returned records and errors), `_store` (the Store).
+(the writer thread), `_readback` (export, series, alarms from stored batches), `_records` (returned
+records and errors), `_checks` (input checks), `_store` (the Store).
 """
 
 from ._codec import NO_PHASE, RUN_STATES, frame_dtype

@@ -11,7 +11,6 @@ handler (`busy_timeout_s`).
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
@@ -24,13 +23,11 @@ from datetime import datetime
 from pathlib import Path
 from typing import get_args
 
-import numpy as np
-
 from core.errors import InvalidInput, Issue
 from core.machine import Machine, machine_from_dict
-from core.trajectory import PHASES, write_csv
 
-from . import _codec
+from . import _checks, _codec, _readback
+from ._checks import MAX_NOTES_CHARS, MAX_REASON_CHARS
 from ._recorder import Recorder, _Totals
 from ._records import (
     AlarmChange,
@@ -48,22 +45,14 @@ from ._records import (
     UnknownProfile,
     UnknownRun,
     utc_now,
-    utc_text,
 )
 from ._schema import check_version, connect, create_or_check, transaction
 
 UPLOADED_ID_PREFIX = "u-"
 _UPLOADED_ID = re.compile(r"u-([1-9][0-9]{0,17})")
 
-MAX_NAME_CHARS = 200
-MAX_NOTES_CHARS = 20_000
-MAX_PROFILE_CHARS = 1_000_000
-
 _PAGE_BATCHES = 32
 """Telemetry batches read per lock hold (about 16 s of a run at the default flush interval)."""
-
-_PHASE_TEXT = np.array([*PHASES, ""])
-"""CSV phase by code; code -1 (idle) indexes the last entry, an empty cell."""
 
 _RUN_INFO_COLUMNS = (
     "id, trainee, profile_id, machine_name, started_at, started_by, ended_at, outcome,"
@@ -129,14 +118,14 @@ class Store:
         `profile_json` is the validated profile as JSON text; `source` the uploaded text (for a
         JSON upload it defaults to `profile_json`; a CSV upload must give it).
         """
-        issues = _name_issues("name", name)
-        issues += _json_object_issues("profile_json", profile_json)
+        issues = _checks.name_issues("name", name)
+        issues += _checks.json_object_issues("profile_json", profile_json)
         if kind not in get_args(ProfileKind):
             issues.append(Issue("kind", kind, "must be 'json' or 'csv'"))
         if source is None and kind == "csv":
             issues.append(Issue("source", None, "a CSV profile keeps its uploaded text: give it"))
         source = profile_json if source is None else source
-        issues += _text_issues("source", source, max_chars=MAX_PROFILE_CHARS)
+        issues += _checks.text_issues("source", source, max_chars=_checks.MAX_PROFILE_CHARS)
         if issues:
             raise InvalidInput("profile", issues)
         with self._writing() as conn:
@@ -182,11 +171,11 @@ class Store:
         started_at: ISO 8601 with a UTC offset (or an aware datetime), default now.
         started_by: who started it (role or name).
         """
-        issues = _name_issues("trainee", trainee)
-        issues += _name_issues("profile_id", profile_id)
-        issues += _json_object_issues("profile_json", profile_json)
-        issues += _name_issues("started_by", started_by)
-        started = _moment("started_at", started_at, issues)
+        issues = _checks.name_issues("trainee", trainee)
+        issues += _checks.name_issues("profile_id", profile_id)
+        issues += _checks.json_object_issues("profile_json", profile_json)
+        issues += _checks.name_issues("started_by", started_by)
+        started = _checks.moment("started_at", started_at, issues)
         if not isinstance(machine, Machine):
             kind = type(machine).__name__
             issues.append(Issue("machine", None, f"must be a Machine, not {kind}"))
@@ -228,13 +217,13 @@ class Store:
         if outcome not in get_args(Outcome):
             choices = ", ".join(get_args(Outcome))
             issues.append(Issue("outcome", outcome, f"must be one of {choices}"))
-        ended = _moment("ended_at", ended_at, issues)
+        ended = _checks.moment("ended_at", ended_at, issues)
         for field, value in (("aborted_by", aborted_by), ("abort_reason", abort_reason)):
             if value is None:
                 continue
             if outcome == "completed":
                 issues.append(Issue(field, value, "a completed run was not stopped by anyone"))
-            issues += _text_issues(field, value, max_chars=MAX_NAME_CHARS * 10)
+            issues += _checks.text_issues(field, value, max_chars=MAX_REASON_CHARS)
         if issues:
             raise InvalidInput(f"run {run_id}", issues)
         with self._writing() as conn:
@@ -258,7 +247,7 @@ class Store:
 
     def set_notes(self, run_id: int, notes: str) -> None:
         """Replace the instructor's notes of a run (any time, also after it ended)."""
-        issues = _text_issues("notes", notes, max_chars=MAX_NOTES_CHARS)
+        issues = _checks.text_issues("notes", notes, max_chars=MAX_NOTES_CHARS)
         if issues:
             raise InvalidInput(f"run {run_id}", issues)
         with self._writing() as conn:
@@ -358,7 +347,10 @@ class Store:
         """
         record = self.get_run(run_id)
         machine = machine_from_dict(json.loads(record.machine_json), source=f"run {run_id}")
-        return self._csv_chunks(run_id, machine, commanded=commanded, chunk_frames=chunk_frames)
+        batches = self._batches(run_id, machine.n_axes)
+        return _readback.csv_chunks(
+            batches, machine, commanded=commanded, chunk_frames=chunk_frames
+        )
 
     def run_series(
         self,
@@ -394,44 +386,13 @@ class Store:
         windowed = start_s is not None or end_s is not None
         count = self._frames_between(run_id, lo, hi) if windowed else row["frames"]
         stride = 1 if max_points is None else max(1, math.ceil(count / max_points))
-        picked: list[np.ndarray] = []
-        positions: list[np.ndarray] = []
-        carry = np.zeros(0, _codec.frame_dtype(n_axes))
-        carry_at = np.zeros(0, np.int64)
-        for first, records, _ in self._batches(run_id, n_axes, t_min=lo, t_max=hi):
-            at = first + np.arange(len(records), dtype=np.int64)
-            if windowed:
-                inside = (records["t"] >= lo) & (records["t"] <= hi)
-                records, at = records[inside], at[inside]
-            carry, carry_at = np.concatenate([carry, records]), np.concatenate([carry_at, at])
-            whole = len(carry) // stride * stride
-            if whole:
-                chosen = _choose(carry[:whole], stride, pick)
-                picked.append(carry[chosen])
-                positions.append(carry_at[chosen])
-                carry, carry_at = carry[whole:], carry_at[whole:]
-        if len(carry):
-            chosen = _choose(carry, len(carry), pick)
-            picked.append(carry[chosen])
-            positions.append(carry_at[chosen])
-        records = np.concatenate(picked) if picked else carry
-        return _series(records, np.concatenate(positions) if positions else carry_at, stride)
+        batches = self._batches(run_id, n_axes, t_min=lo, t_max=hi)
+        return _readback.series(batches, n_axes, stride=stride, pick=pick, window=(lo, hi))
 
     def run_alarms(self, run_id: int) -> list[AlarmChange]:
         """Every change of the set of active alarms over the run's stored frames."""
         n_axes = self._run_row(run_id, "n_axes")["n_axes"]
-        changes: list[AlarmChange] = []
-        current: tuple[str, ...] = ()
-        for first, records, alarms_text in self._batches(run_id, n_axes):
-            if alarms_text is None and not current:
-                continue
-            alarms = _codec.decode_alarms(alarms_text)
-            for i, t in enumerate(records["t"].tolist()):
-                active = alarms.get(i, ())
-                if active != current:
-                    changes.append(AlarmChange(first + i, t, active))
-                    current = active
-        return changes
+        return _readback.alarm_changes(self._batches(run_id, n_axes))
 
     # Internals.
 
@@ -533,7 +494,7 @@ class Store:
 
     def _batches(
         self, run_id: int, n_axes: int, *, t_min: float = -math.inf, t_max: float = math.inf
-    ) -> Iterator[tuple[int, np.ndarray, str | None]]:
+    ) -> Iterator[_readback.Batch]:
         """(first frame position, records, alarms JSON) of each stored batch, in order; the lock
         is held for one page of batches at a time."""
         after = -1
@@ -549,45 +510,6 @@ class Store:
                 yield row["first"], _codec.decode(row["frames"], row["n"], n_axes), row["alarms"]
             after = rows[-1]["first"]
 
-    def _csv_chunks(
-        self, run_id: int, machine: Machine, *, commanded: bool, chunk_frames: int
-    ) -> Iterator[str]:
-        parts: list[np.ndarray] = []
-        pending = 0
-        header = True
-        for _, records, _ in self._batches(run_id, machine.n_axes):
-            parts.append(records)
-            pending += len(records)
-            if pending >= chunk_frames:
-                yield _csv_text(machine, np.concatenate(parts), commanded=commanded, header=header)
-                parts, pending, header = [], 0, False
-        if parts or header:
-            empty = np.zeros(0, _codec.frame_dtype(machine.n_axes))
-            records = np.concatenate(parts) if parts else empty
-            yield _csv_text(machine, records, commanded=commanded, header=header)
-
-
-def _csv_text(machine: Machine, records: np.ndarray, *, commanded: bool, header: bool) -> str:
-    out = io.StringIO()
-    write_csv(
-        out,
-        machine,
-        t=records["t"],
-        phase=_PHASE_TEXT[records["phase"]],
-        segment=records["segment"],
-        g_cmd=records["g_cmd"],
-        q=records["q"],
-        dq=records["dq"],
-        ddq=records["ddq"],
-        q_cmd=records["q_cmd"] if commanded else None,
-        felt=np.column_stack([records["gx"], records["gy"], records["gz"]]),
-        omega=records["w"],
-        g=records["g"],
-    )
-    text = out.getvalue()
-    # write_csv always starts with the header; later chunks continue the same table.
-    return text if header else text.partition("\n")[2]
-
 
 def _why_read_only(path: Path, exc: sqlite3.Error) -> str:
     if not os.access(path, os.W_OK):
@@ -595,40 +517,6 @@ def _why_read_only(path: Path, exc: sqlite3.Error) -> str:
     if not os.access(path.parent, os.W_OK):
         return f"the folder is not writable, so SQLite cannot make its -wal/-shm files: {exc}"
     return str(exc)
-
-
-def _choose(records: np.ndarray, stride: int, pick: SeriesPick) -> np.ndarray:
-    """Index of the kept frame of each group of `stride` consecutive records."""
-    groups = len(records) // stride
-    starts = np.arange(groups) * stride
-    if pick == "every":
-        return starts
-    g = records["g"][: groups * stride].reshape(groups, stride)
-    return starts + np.where(np.isfinite(g), g, -np.inf).argmax(axis=1)
-
-
-def _series(records: np.ndarray, positions: np.ndarray, stride: int) -> RunSeries:
-    def column(name: str) -> np.ndarray:
-        return np.ascontiguousarray(records[name])
-
-    return RunSeries(
-        frame=positions,
-        seq=column("seq"),
-        t=column("t"),
-        state=column("state"),
-        phase=column("phase"),
-        segment=column("segment"),
-        g_cmd=column("g_cmd"),
-        g=column("g"),
-        felt=np.column_stack([records["gx"], records["gy"], records["gz"]]),
-        q=column("q"),
-        dq=column("dq"),
-        ddq=column("ddq"),
-        q_cmd=column("q_cmd"),
-        w=column("w"),
-        coupling=column("coupling"),
-        stride=stride,
-    )
 
 
 def _profile_seq(profile_id: object) -> int:
@@ -674,50 +562,3 @@ def _run_info(row: sqlite3.Row) -> RunInfo:
             last_t=row["last_t"],
         ),
     )
-
-
-def _text_issues(field: str, value: object, *, max_chars: int) -> list[Issue]:
-    if not isinstance(value, str):
-        return [Issue(field, None, f"must be text, not {type(value).__name__}")]
-    if len(value) > max_chars:
-        return [Issue(field, len(value), f"is too long: at most {max_chars} characters")]
-    return []
-
-
-def _name_issues(field: str, value: object) -> list[Issue]:
-    issues = _text_issues(field, value, max_chars=MAX_NAME_CHARS)
-    if not issues and not str(value).strip():
-        issues.append(Issue(field, value, "must not be empty"))
-    return issues
-
-
-def _json_object_issues(field: str, value: object) -> list[Issue]:
-    issues = _text_issues(field, value, max_chars=MAX_PROFILE_CHARS)
-    if issues:
-        return issues
-    try:
-        decoded = json.loads(str(value))
-    except ValueError as exc:
-        return [Issue(field, None, f"is not valid JSON: {exc}")]
-    if not isinstance(decoded, dict):
-        return [Issue(field, None, "must be a JSON object")]
-    return []
-
-
-def _moment(field: str, value: str | datetime | None, issues: list[Issue]) -> str:
-    """A wall-clock time in the stored form (now when None); appends an issue when unusable."""
-    if value is None:
-        return utc_now()
-    moment = value
-    if isinstance(value, str):
-        try:
-            moment = datetime.fromisoformat(value)
-        except ValueError:
-            moment = None
-    if not isinstance(moment, datetime):
-        issues.append(Issue(field, value, "must be an ISO 8601 time, e.g. 2026-05-09T07:35:25Z"))
-        return ""
-    if moment.utcoffset() is None:
-        issues.append(Issue(field, value, "needs a UTC offset (end it with Z or +00:00)"))
-        return ""
-    return utc_text(moment)
