@@ -8,12 +8,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from core.errors import InvalidInput
-from core.library import builtin_summaries
-from core.machine import load_machine
+from core.library import builtin_summaries, load_profile
+from core.machine import Machine, load_machine
+from core.planner import plan
+from core.profile import Profile
+from core.report import preflight
+from core.trajectory import trajectory_csv
 
 EXIT_INVALID = 2
 
@@ -38,6 +44,37 @@ def _profiles(args: argparse.Namespace) -> int:
     return 0
 
 
+def _profile_and_machine(args: argparse.Namespace) -> tuple[Profile, Machine]:
+    """The PROFILE argument (built-in id or file) and the machine it runs on: --machine, else the
+    profile's own machine kind, else the CFS."""
+    profile = load_profile(args.profile)
+    return profile, load_machine(args.machine or profile.machine or "cfs")
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write a file completely or not at all (a temporary file renamed over the target)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+def _plan(args: argparse.Namespace) -> int:
+    profile, machine = _profile_and_machine(args)
+    planned = plan(profile, machine)
+    report = preflight(planned)
+    print(report.model_dump_json(indent=2) if args.json else report.text())
+    if not report.feasible:
+        print(
+            f"centrifuge plan: {profile.name!r} cannot be flown on {machine.name} "
+            f"({len(report.violations)} violation(s)); nothing written",
+            file=sys.stderr,
+        )
+        return EXIT_INVALID
+    if args.out:
+        write_atomically(Path(args.out), trajectory_csv(planned.trajectory))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="centrifuge", description="Instructor console for human centrifuges (CFS, SDT)."
@@ -52,10 +89,19 @@ def build_parser() -> argparse.ArgumentParser:
     profiles = sub.add_parser("profiles", help="list the built-in profile library")
     profiles.add_argument("--json", action="store_true", help="the summaries as a JSON list")
     profiles.set_defaults(run=_profiles)
+
+    planning = sub.add_parser("plan", help="plan a profile and print its pre-flight report")
+    planning.add_argument("profile", help="a built-in profile id or a JSON/CSV profile file")
+    planning.add_argument("--machine", help="cfs, sdt or a machine JSON file")
+    planning.add_argument("--out", help="write the planned trajectory CSV here (only if feasible)")
+    planning.add_argument("--json", action="store_true", help="the report as JSON")
+    planning.set_defaults(run=_plan)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # Piped into `head`, the command ends quietly like any Unix tool.
+    signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     args = build_parser().parse_args(argv)
     run: Callable[[argparse.Namespace], int] = args.run
     try:

@@ -196,7 +196,7 @@ def smooth_change_duration(
     )
 
 
-def _quintic_down(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def quintic_stop(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Quintic Hermite bases on [0, 1] from (value, slope, curvature) at 0 to zero at 1 (H0, H1,
     H2), for a value y0 H0 + y1 T H1 + y2 T^2 H2."""
     h0 = 1.0 - x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
@@ -206,20 +206,25 @@ def _quintic_down(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 _X = np.linspace(0.0, 1.0, 65)
-_CURVATURES = (
+_SECOND = (
     -60.0 * _X + 180.0 * _X**2 - 120.0 * _X**3,
     -36.0 * _X + 96.0 * _X**2 - 60.0 * _X**3,
     1.0 - 9.0 * _X + 18.0 * _X**2 - 10.0 * _X**3,
 )
+_THIRD = (
+    -60.0 + 360.0 * _X - 360.0 * _X**2,
+    -36.0 + 192.0 * _X - 180.0 * _X**2,
+    -9.0 + 36.0 * _X - 30.0 * _X**2,
+)
 
 
-def _quintic_down_peak_curvature(coef: tuple[float, float, float]) -> float:
-    """Largest |second derivative in x| of the quintic with these coefficients on [0, 1]."""
-    return float(np.max(np.abs(sum(c * b for c, b in zip(coef, _CURVATURES, strict=True)))))
+def _peak(coef: tuple[float, float, float], bases: tuple[np.ndarray, ...]) -> float:
+    """Largest |derivative in x| of the quintic with these coefficients on [0, 1]."""
+    return float(np.max(np.abs(sum(c * b for c, b in zip(coef, bases, strict=True)))))
 
 
-def _quintic_down_integral(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Integrals from 0 to x of the bases of `_quintic_down` (1/2, 1/10 and 1/120 at x = 1)."""
+def quintic_stop_integral(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Integrals from 0 to x of the bases of `quintic_stop` (1/2, 1/10 and 1/120 at x = 1)."""
     i0 = x - x**4 * (2.5 - 3.0 * x + x * x)
     i1 = 0.5 * x * x - x**4 * (1.5 - 1.6 * x + 0.5 * x * x)
     i2 = x**3 / 6.0 - x**4 * (0.375 - 0.3 * x + x * x / 12.0)
@@ -246,6 +251,8 @@ def settle_landings(
     windows: list[tuple[float, float]],
     max_deviation: float,
     soft: float,
+    snap_scale: float,
+    crackle_scale: float,
 ) -> tuple[np.ndarray, np.ndarray, list[Settling], list[float]]:
     """Round the arm's landings on a G plateau.
 
@@ -255,8 +262,10 @@ def settle_landings(
     exceeds `soft` rad/s^2, the end of the approach is replaced by a quintic in w' that starts with
     the exact solution's w', w'' and its derivative, and lands with all three zero exactly on the
     plateau speed (its integral fixes its duration). Among starts inside the corner window
-    (lo, hi) that contains the landing, the gentlest (least peak snap) whose |G - g_cmd| stays
-    within `max_deviation` and that lands before the window ends wins. Take-offs are landings in
+    (lo, hi) that contains the landing, the gentlest for the gimbals whose |G - g_cmd| stays
+    within `max_deviation` and that lands before the window ends wins: pitch acceleration goes
+    with the arm's snap and pitch jerk with its next derivative, so a candidate scores the larger
+    of its peak snap / `snap_scale` and peak crackle / `crackle_scale`. Take-offs are landings in
     reversed time: call this on the reversed arrays with -dw.
 
     Returns the new (w, dw), the roundings made, and the times of landings it could not round.
@@ -267,12 +276,28 @@ def settle_landings(
     w, dw = w.copy(), dw.copy()
     done: list[Settling] = []
     failed: list[float] = []
-    for e in np.flatnonzero((dw[:-1] > soft) & (dw[1:] == 0.0)) + 1:
+    # A landing stays on the curve: a smooth G top only touches it for one sample on its way
+    # from speeding up to slowing down, and needs no rounding.
+    landed = np.concatenate((dw[2:] == 0.0, [True]))
+    # Hard is a landing whose last step in w' is large: the sample just before it may happen to
+    # fall where w' is already small while the arm still decelerates at -2 w^3.
+    last_step = np.maximum(dw[:-1], np.concatenate(([0.0], dw[:-2] - dw[1:-1])))
+    for e in np.flatnonzero((last_step > soft) & (dw[:-1] > 0.0) & (dw[1:] == 0.0) & landed) + 1:
         window = next(((lo, hi) for lo, hi in windows if lo <= t[e] <= hi), None)
         best = None
         if window is not None:
             best = _best_landing(
-                t, w, dw, jerk, snap, e, window, a1=a1, g_cmd=g_cmd, max_deviation=max_deviation
+                t,
+                w,
+                dw,
+                jerk,
+                snap,
+                e,
+                window,
+                a1=a1,
+                g_cmd=g_cmd,
+                max_deviation=max_deviation,
+                scales=(snap_scale, crackle_scale),
             )
         if best is None:
             failed.append(float(t[e]))
@@ -299,12 +324,13 @@ def _best_landing(
     a1: float,
     g_cmd: np.ndarray,
     max_deviation: float,
+    scales: tuple[float, float],
 ) -> tuple[int, int, np.ndarray, np.ndarray, float, float] | None:
     """The gentlest quintic landing for the landing at sample e (see `settle_landings`)."""
     dt = float(t[1] - t[0])
     w_plateau = w[e]
     best = None
-    best_snap = math.inf
+    best_score = math.inf
     start = e - 1
     while start >= 0 and t[start] >= window[0]:
         y0, y1, y2 = dw[start], jerk[start], snap[start]
@@ -315,14 +341,124 @@ def _best_landing(
             stop = min(start + int(duration / dt) + 1, len(t))
             x = (t[start:stop] - t[start]) / duration
             coef = (y0, y1 * duration, y2 * duration**2)
-            new_dw = sum(c * b for c, b in zip(coef, _quintic_down(x), strict=True))
-            rise = sum(c * b for c, b in zip(coef, _quintic_down_integral(x), strict=True))
+            new_dw = sum(c * b for c, b in zip(coef, quintic_stop(x), strict=True))
+            rise = sum(c * b for c, b in zip(coef, quintic_stop_integral(x), strict=True))
             new_w = w[start] + duration * rise
             g = np.sqrt(a1 * a1 * (new_w**4 + new_dw**2) + STANDARD_GRAVITY**2) / STANDARD_GRAVITY
             deviation = float(np.max(np.abs(g - g_cmd[start:stop])))
-            peak_snap = _quintic_down_peak_curvature(coef) / duration**2
-            if deviation <= max_deviation and peak_snap < best_snap:
-                best_snap = peak_snap
+            score = max(
+                _peak(coef, _SECOND) / duration**2 / scales[0],
+                _peak(coef, _THIRD) / duration**3 / scales[1],
+            )
+            if deviation <= max_deviation and score < best_score:
+                best_score = score
                 best = (start, stop, new_w, new_dw, deviation, duration)
         start -= 1
     return best
+
+
+class Tracker:
+    """One gimbal following a target angle as closely as its limits allow, one sample at a time.
+
+    A cascade like a drive's own: the angle error asks for a rate (the target's rate plus the
+    error times `pole`, but never more than the axis can still brake from with half its
+    acceleration, sqrt(acc |e|)), the rate error asks for an acceleration the same way (four times
+    faster, and never more than half the jerk can take back, sqrt(jerk |e'|)), and the
+    acceleration moves toward it at most at the jerk limit. The square-root laws are the switching
+    curves of a time-optimal stop, so a saturated level brakes in time instead of overshooting and
+    winding up. Where the target moves faster than the axis can, the axis lags and then catches
+    up. Used by brakes (`core.replan`) and by the runner's E-stop reaction.
+    """
+
+    def __init__(
+        self,
+        *,
+        angle: float,
+        rate: float,
+        acc: float,
+        vel_limit: float,
+        acc_limit: float,
+        jerk_limit: float,
+        pole: float,
+    ) -> None:
+        self.angle, self.rate, self.acc = angle, rate, acc
+        self.vel_limit, self.acc_limit, self.jerk_limit = vel_limit, acc_limit, jerk_limit
+        self.pole = pole
+        self._target: float | None = None
+        self._target_rate = 0.0
+
+    def step(self, target: float, dt: float) -> tuple[float, float, float]:
+        """Advance one sample toward `target` (the wanted angle at the end of the sample).
+
+        The target's rate and acceleration are fed forward from backward differences of the
+        targets given so far. Returns (angle, rate, acceleration) at the end of the sample.
+        """
+        if self._target is None:
+            self._target = target
+        target_rate = (target - self._target) / dt
+        target_acc = (target_rate - self._target_rate) / dt
+        self._target, self._target_rate = target, target_rate
+        vel, acc, jerk = self.vel_limit, self.acc_limit, self.jerk_limit
+        error = target - self.angle
+        want_rate = target_rate + math.copysign(
+            min(self.pole * abs(error), math.sqrt(acc * abs(error))), error
+        )
+        want_rate = min(max(want_rate, -vel), vel)
+        rate_error = want_rate - self.rate
+        want_acc = target_acc + math.copysign(
+            min(4.0 * self.pole * abs(rate_error), math.sqrt(jerk * abs(rate_error))), rate_error
+        )
+        want_acc = min(max(want_acc, -acc), acc)
+        step = jerk * dt
+        new_acc = self.acc + min(max(want_acc - self.acc, -step), step)
+        new_rate = min(max(self.rate + 0.5 * (self.acc + new_acc) * dt, -vel), vel)
+        self.angle += 0.5 * (self.rate + new_rate) * dt
+        self.rate, self.acc = new_rate, new_acc
+        return self.angle, self.rate, self.acc
+
+
+class ArmStop:
+    """The arm's acceleration brought to zero, one sample at a time.
+
+    The jerk moves toward its goal at `snap` per second and eases back to zero in time for the
+    acceleration to reach zero with it (the jerk-limited stop of a drive's ramp generator). The
+    goal is the full jerk against the acceleration, so G stops rising within about jerk / snap
+    seconds of the command and the tangential force goes (an abort). With `keep_g`, while the arm
+    speeds up the goal is -2 w^3 instead, capped by the jerk limit: the constant-G deceleration
+    (d/dt of w^4 + w'^2 = K is zero), so the arm trades its tangential force for radial force and
+    settles on the radial curve of the G it had (a hold). Then the arm holds its speed.
+    """
+
+    def __init__(
+        self, w: float, a: float, j: float, *, jerk: float, snap: float, keep_g: bool = False
+    ) -> None:
+        self.w, self.a = w, a
+        self.j = min(max(j, -jerk), jerk)
+        self.jerk, self.snap = jerk, snap
+        self.keep_g = keep_g
+        self.direction = 1.0 if a > 0.0 or (a == 0.0 and self.j > 0.0) else -1.0
+
+    @property
+    def stopped(self) -> bool:
+        return self.a == 0.0 and self.j == 0.0
+
+    def step(self, dt: float) -> tuple[float, float]:
+        """Advance one sample; returns (speed, acceleration) at its end."""
+        if self.stopped:
+            return self.w, 0.0
+        direction, j, a = self.direction, self.j, self.a
+        easing = direction * j < 0.0 and direction * (a + j * abs(j) / (2.0 * self.snap)) <= 0.0
+        full = self.jerk
+        if self.keep_g and direction > 0.0:
+            # Near rest 2 w^3 vanishes and the hold would take for ever; a tenth of the jerk limit
+            # still ends it within a second, at the cost of a little G where there is little G.
+            full = min(full, max(2.0 * self.w**3, 0.1 * self.jerk))
+        goal = 0.0 if easing else -direction * full
+        step = self.snap * dt
+        j += min(max(goal - j, -step), step)
+        new_a = a + j * dt
+        if direction * new_a <= 0.0 and (easing or direction * j < 0.0):
+            new_a, j = 0.0, 0.0
+        self.w += 0.5 * (a + new_a) * dt
+        self.a, self.j = new_a, j
+        return self.w, self.a

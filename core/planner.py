@@ -13,7 +13,7 @@ The same building blocks make the replans of the runner (`core.replan`): abort a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -53,9 +53,19 @@ class PlannerSettings:
     """Share of the machine's max corner deviation a rounding may use (margin for rounding)."""
     force_ramp_s: float = 1.5
     """Time to bring Gy/Gx from aligned (0) to the profile's values, and back."""
+    brake_jerk_rise_s: float = 0.015
+    """A brake (hold, abort) builds the arm's full jerk in this time: short, because G keeps
+    rising until the arm decelerates (6 G/s is 0.05 G in 8 ms)."""
+    brake_track_pole: float = 40.0
+    """1/s: how hard the gimbals chase the wanted attitude during a brake (triple pole)."""
+    brake_settle_s: float = 0.6
+    """Length of a brake plan: long enough for the gimbals to catch up with the wanted attitude."""
 
 
 DEFAULT_SETTINGS = PlannerSettings()
+
+TRACK_SHARE = 0.95
+"""Share of an axis' limits a brake may use (the drives need the rest to follow)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,12 +118,25 @@ class Piece:
 
 
 def spin_duration(machine: Machine, w_from: float, w_to: float, settings: PlannerSettings) -> float:
-    """Duration of a smoothstep arm speed change within the arm's limits and the comfort bound."""
+    """Duration of a smoothstep arm speed change within the arm's limits and the comfort bound,
+    slow enough for the gimbals too.
+
+    Near 1 G a gimbal turns about one radian per G of tangential force, a1 w' / g, so its rate goes
+    with the arm's jerk and its acceleration with the arm's snap. Spins use at most half the slower
+    gimbal's rate and acceleration that way (the peak snap of the septic smoothstep is 840 dw/T^4).
+    """
     arm = machine.axes[0].limits_rad
-    comfort = settings.spin_tangential_g * kin.STANDARD_GRAVITY / machine.a1
+    gimbals = [machine.axes[machine.index(name)].limits_rad for name in ("roll", "pitch")]
+    per_tangential = kin.STANDARD_GRAVITY / machine.a1
+    comfort = settings.spin_tangential_g * per_tangential
+    jerk = min(arm.jerk, 0.5 * per_tangential * min(g.vel for g in gimbals))
+    snap = 0.5 * per_tangential * min(g.acc for g in gimbals)
     dt = machine.interpolation_period_s
-    duration = smooth_change_duration(
-        w_to - w_from, vel=min(arm.acc, comfort), acc=arm.jerk, jerk=math.inf, floor=10 * dt
+    change = abs(w_to - w_from)
+    duration = max(
+        smooth_change_duration(change, vel=min(arm.acc, comfort), acc=jerk, jerk=math.inf),
+        (840.0 * change / snap) ** 0.25,
+        10 * dt,
     )
     return math.ceil(duration / dt) * dt
 
@@ -158,49 +181,66 @@ def g_piece(
     budget = machine.max_corner_deviation_g * settings.corner_deviation_share
     rounded: list[Settling] = []
     failed: list[float] = []
-    w, dw, done, missed = settle_landings(
-        t,
-        w,
-        dw,
-        a1=machine.a1,
-        g_cmd=g_cmd,
-        windows=windows,
-        max_deviation=budget,
-        soft=SOFT_LANDING,
-    )
-    rounded += done
-    failed += missed
-    back_w, back_dw, done, missed = settle_landings(
-        -t[::-1],
-        w[::-1],
-        -dw[::-1],
-        a1=machine.a1,
-        g_cmd=g_cmd[::-1],
-        windows=[(-hi, -lo) for lo, hi in windows],
-        max_deviation=budget,
-        soft=SOFT_LANDING,
-    )
-    w, dw = back_w[::-1], -back_dw[::-1]
-    rounded += [Settling(start=-s.end, end=-s.start, deviation=s.deviation) for s in done]
-    failed += [-x for x in missed]
-    violations = [
-        Violation(
-            quantity="settling",
-            value=float(x),
-            limit=budget,
-            t=float(x),
-            segment=NO_SEGMENT,
-            axis="arm",
-            detail="the arm cannot settle onto (or leave) this G plateau within the corner window "
-            "without a jerk step; lower the onset or offset rate next to this plateau",
+    # Near a plateau a gimbal turns about g G / a1 rad per rad/s^2 of arm acceleration (the
+    # tangential force over G): its acceleration limit bounds the arm's snap, its jerk the next.
+    gimbals = [machine.axes[machine.index(name)].limits_rad for name in ("roll", "pitch")]
+    per_arm = kin.STANDARD_GRAVITY * float(np.min(g_ref)) / machine.a1
+    scales = {
+        "snap_scale": per_arm * min(g.acc for g in gimbals),
+        "crackle_scale": per_arm * min(g.jerk for g in gimbals),
+    }
+    # Four kinds of plateau event, each a landing of the arm speeding up seen through a time
+    # reversal (t -> -t, w' -> -w') and/or a sign flip (w -> -w, w' -> -w'), which G, a function
+    # of w^4 and w'^2, cannot tell apart: landing speeding up, take-off slowing down (reversed),
+    # landing slowing down (flipped), take-off speeding up (both).
+    for reverse, flip in ((False, False), (True, False), (False, True), (True, True)):
+        order = slice(None, None, -1) if reverse else slice(None)
+        time_sign = -1.0 if reverse else 1.0
+        speed_sign = -1.0 if flip else 1.0
+        seen_w, seen_dw, done, missed = settle_landings(
+            time_sign * t[order],
+            speed_sign * w[order],
+            speed_sign * time_sign * dw[order],
+            a1=machine.a1,
+            g_cmd=g_cmd[order],
+            windows=[tuple(sorted((time_sign * lo, time_sign * hi))) for lo, hi in windows],
+            max_deviation=budget,
+            soft=SOFT_LANDING,
+            **scales,
         )
-        for x in failed
-    ]
+        w, dw = speed_sign * seen_w[order], speed_sign * time_sign * seen_dw[order]
+        rounded += [
+            Settling(
+                start=min(time_sign * x.start, time_sign * x.end),
+                end=max(time_sign * x.start, time_sign * x.end),
+                deviation=x.deviation,
+            )
+            for x in done
+        ]
+        failed += [time_sign * x for x in missed]
+    corner_times = np.array([c.t for c in command.corners])
+    violations = []
+    for x in failed:
+        # A landing comes after its corner, a take-off before its corner: measure to the nearest.
+        after_corner = float(np.min(np.abs(corner_times - x))) if len(corner_times) else math.nan
+        violations.append(
+            Violation(
+                quantity="settling",
+                value=after_corner,
+                limit=half,
+                t=float(x),
+                segment=NO_SEGMENT,
+                axis="arm",
+                detail="s from the corner to where the arm settles onto (or leaves) this G "
+                "plateau without a jerk step; a corner may take only the limit. Lower the onset "
+                "or offset rate next to this plateau",
+            )
+        )
     return w, dw, rounded, violations
 
 
 SOFT_LANDING = 1e-3
-"""rad/s^2: a landing whose last exact w' is below this is left as it is (its jerk step is
+"""rad/s^2: a landing whose last step in exact w' is below this is left as it is (its jerk step is
 smaller than the 5 ms samples resolve)."""
 
 
@@ -213,12 +253,25 @@ def _fade(t: np.ndarray, start: float, duration: float) -> tuple[np.ndarray, np.
     return s, ds / duration
 
 
+def segment_jerk(acceleration: np.ndarray, dt: float) -> np.ndarray:
+    """The jerk the drives will command between samples: (a[i+1] - a[i]) / dt.
+
+    The drives interpolate each 5 ms segment with the cubic through both ends' positions and
+    velocities, whose jerk is constant over the segment and equals this difference when the
+    samples are consistent. Sample i carries the jerk of the segment that starts there.
+    """
+    if len(acceleration) < 2:
+        return np.zeros_like(acceleration)
+    forward = np.diff(acceleration, axis=0) / dt
+    return np.concatenate((forward, forward[-1:]), axis=0)
+
+
 def derivatives(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rate, acceleration and jerk of a sampled angle (second-order central differences)."""
+    """Rate and acceleration of a sampled angle (second-order central differences), and the
+    jerk of its interpolation segments."""
     v = np.gradient(x, dt, edge_order=2) if len(x) > 2 else np.zeros_like(x)
     a = np.gradient(v, dt, edge_order=2) if len(x) > 2 else np.zeros_like(x)
-    j = np.gradient(a, dt, edge_order=2) if len(x) > 2 else np.zeros_like(x)
-    return v, a, j
+    return v, a, segment_jerk(a, dt)
 
 
 @dataclass(frozen=True)
@@ -303,18 +356,12 @@ def assemble(
         offset -= 2.0 * math.pi * round(offset / (2.0 * math.pi))
         q[:, index] = angle + offset * (1.0 - fade)
 
-    jerk = np.empty_like(q)
-    for j in range(machine.n_axes):
-        if j == 0:
-            jerk[:, 0] = np.gradient(dw, dt, edge_order=2) if n > 2 else 0.0
-            continue
-        if machine.has_yaw and j == machine.index("yaw"):
-            jerk[:, j] = np.gradient(ddq[:, j], dt, edge_order=2) if n > 2 else 0.0
-            continue
-        dq[:, j], ddq[:, j], jerk[:, j] = derivatives(q[:, j], dt)
+    for j in (ri, pi):
+        dq[:, j], ddq[:, j], _ = derivatives(q[:, j], dt)
     # The first sample is the start state itself: the plan continues what the machine does.
     dq[0, 1:] = start.dq[1:]
     ddq[0, 1:] = start.ddq[1:]
+    jerk = segment_jerk(ddq, dt)
 
     trajectory = Trajectory(
         machine=machine,
@@ -465,12 +512,15 @@ def _force_command(
     start: float,
     end: float,
     settings: PlannerSettings,
+    lead_in: bool,
 ) -> RoundedCommand:
-    """Gy or Gx in run time: 0 outside the profile, ramped to the profile's value before it."""
-    lead = settings.force_ramp_s
+    """Gy or Gx in run time over the profile, and 0 after it; ramped up from 0 before the profile
+    when `lead_in` (from rest), else starting at the profile's value (resuming a hold)."""
+    ramp = settings.force_ramp_s
     edge = 0.5 * settings.corner_window_s
-    t = np.concatenate(([start - lead, start - edge], start + pw.t, [end + edge, end + lead]))
-    v = np.concatenate(([0.0, values[0]], values, [values[-1], 0.0]))
+    head_t, head_v = ([start - ramp, start - edge], [0.0, values[0]]) if lead_in else ([], [])
+    t = np.concatenate((head_t, start + pw.t, [end + edge, end + ramp]))
+    v = np.concatenate((head_v, values, [values[-1], 0.0]))
     keep = np.concatenate(([True], np.diff(t) > 0))
     return round_corners(t[keep], v[keep], max_deviation=np.inf, max_width=settings.corner_window_s)
 
@@ -496,21 +546,48 @@ def plan(
     issues = check_against(profile, machine)
     if issues:
         raise InvalidInput(f"profile {profile.name!r} on {machine.name}", issues)
-    dt = machine.interpolation_period_s
-    pw = piecewise(profile, return_rate_g_s=machine.default_offset_rate_g_s)
-    start = StartState.at_rest(machine.park() if start_q is None else tuple(start_q))
-    w_base = float(speed_on_curve(machine.a1, profile.baseline_g))
+    return fly(
+        machine,
+        piecewise(profile, return_rate_g_s=machine.default_offset_rate_g_s),
+        profile=profile,
+        start=StartState.at_rest(machine.park() if start_q is None else tuple(start_q)),
+        settings=settings,
+    )
 
-    spinup = spin_piece(machine, 0.0, w_base, SPINUP, settings)
+
+def fly(
+    machine: Machine,
+    pw: Piecewise,
+    *,
+    profile: Profile,
+    start: StartState,
+    t0: float = 0.0,
+    held: bool = False,
+    settings: PlannerSettings = DEFAULT_SETTINGS,
+) -> Plan:
+    """The run of the commanded G `pw` (profile time) from `start`, then idle and spin-down.
+
+    From rest (held=False): spin-up to the baseline, idle, the profile. From a held plateau
+    (held=True, the arm on the radial curve of pw.g[0], gimbals still): a short lead at that G, the
+    profile, so a hold resumes where it stopped. `t0` is the run time of `start`.
+    """
+    dt = machine.interpolation_period_s
+    w_base = float(speed_on_curve(machine.a1, profile.baseline_g))
     yaw_rate = math.radians(profile.yaw_rate_deg_s) if machine.has_yaw else 0.0
     ramp_yaw = yaw_ramp_duration(machine, yaw_rate) if yaw_rate else 0.0
-    before = max(settings.idle_before_s, ramp_yaw + 0.5, settings.force_ramp_s + 0.5)
     after = max(settings.idle_after_s, ramp_yaw + 0.5, settings.force_ramp_s + 0.5)
-    t_spun = len(spinup) * dt
-    t_start = dt * math.ceil((t_spun + before) / dt)
+    if held:
+        spinup = Piece(w=np.zeros(0), dw=np.zeros(0), phase=HOLD)
+        before = max(0.5 * settings.corner_window_s, ramp_yaw) + dt
+        w_first = start.dq[0]
+    else:
+        spinup = spin_piece(machine, 0.0, w_base, SPINUP, settings)
+        before = max(settings.idle_before_s, ramp_yaw + 0.5, settings.force_ramp_s + 0.5)
+        w_first = 0.0
+    t_spun = t0 + len(spinup) * dt
+    t_start = t0 + dt * math.ceil((t_spun - t0 + before) / dt)
     t_end = t_start + pw.duration
-    n_span = math.ceil((t_end + after - t_spun) / dt) + 1
-    span_t = t_spun + dt * np.arange(n_span)
+    span_t = t_spun + dt * np.arange(math.ceil((t_end + after - t_spun) / dt) + 1)
 
     command = round_corners(
         t_start + pw.t,
@@ -519,18 +596,18 @@ def plan(
         max_width=settings.corner_window_s,
     )
     w_span, dw_span, settlings, settle_violations = g_piece(
-        machine, command, span_t, settings=settings
+        machine, command, span_t, settings=settings, w_start=start.dq[0] if held else None
     )
     spindown = spin_piece(machine, w_base, 0.0, SPINDOWN, settings)
 
-    # Samples: rest at t = 0, spin-up, the G-controlled span (its first sample is the spin-up's
-    # last, so it is dropped), spin-down.
-    w = np.concatenate(([0.0], spinup.w, w_span[1:], spindown.w))
+    # Samples: the start, spin-up, the G-controlled span (its first sample is the spin-up's last,
+    # or the start itself when held, so it is dropped), spin-down.
+    w = np.concatenate(([w_first], spinup.w, w_span[1:], spindown.w))
     dw = np.concatenate(([0.0], spinup.dw, dw_span[1:], spindown.dw))
-    n = len(w)
-    t = dt * np.arange(n)
+    t = t0 + dt * np.arange(len(w))
     in_profile = (t >= t_start - 1e-9) & (t <= t_end + 1e-9)
-    phase = np.where(t < t_start - 1e-9, SPINUP, np.where(in_profile, PROFILE, SPINDOWN))
+    lead_phase = HOLD if held else SPINUP
+    phase = np.where(t < t_start - 1e-9, lead_phase, np.where(in_profile, PROFILE, SPINDOWN))
     rel = t - t_start
     k = np.clip(np.searchsorted(pw.t, rel, side="right") - 1, 0, len(pw.segment) - 1)
     segment = np.where(in_profile, pw.segment[k], NO_SEGMENT)
@@ -544,14 +621,16 @@ def plan(
     forces = []
     for values in (pw.gy, pw.gx):
         if np.any(values != 0.0):
-            force = _force_command(pw, values, start=t_start, end=t_end, settings=settings)
+            force = _force_command(
+                pw, values, start=t_start, end=t_end, settings=settings, lead_in=not held
+            )
             forces.append(force(t)[0])
         else:
-            forces.append(np.zeros(n))
+            forces.append(np.zeros(len(t)))
 
     trajectory, violations, series = assemble(
         machine,
-        t0=0.0,
+        t0=t0,
         w=w,
         dw=dw,
         phase=phase,
@@ -561,21 +640,11 @@ def plan(
         gy=forces[0],
         gx=forces[1],
         start=start,
-        join_s=t_spun,
+        join_s=max(t_spun - t0, 0.5 * settings.corner_window_s),
     )
     for v in settle_violations:
         i = min(int(np.searchsorted(trajectory.t, v.t)), len(trajectory) - 1)
-        violations.append(
-            Violation(
-                quantity=v.quantity,
-                value=v.value,
-                limit=v.limit,
-                t=v.t,
-                segment=int(trajectory.segment[i]),
-                axis=v.axis,
-                detail=v.detail,
-            )
-        )
+        violations.append(replace(v, segment=int(trajectory.segment[i])))
     return Plan(
         machine=machine,
         trajectory=trajectory,

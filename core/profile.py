@@ -320,8 +320,10 @@ def check_against(profile: Profile, machine: Machine) -> list[Issue]:
                 lambda k, where=where, seg=seg: _g_range(f"{where}.g[{k}]", seg.g[k], machine)[0],
             )
             slopes = np.abs(np.diff(g) / np.diff(np.asarray(seg.t_s)))
+            # A slope of a table is a quotient of two rounded numbers: a table written at exactly
+            # the max onset must not be refused for its last bit.
             issues += _each(
-                np.flatnonzero(slopes > onset) + 1,
+                np.flatnonzero(slopes > onset * (1.0 + 1e-9)) + 1,
                 lambda k, where=where, seg=seg, slopes=slopes: Issue(
                     f"{where}.g[{k}]",
                     seg.g[k],

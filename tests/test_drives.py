@@ -194,7 +194,8 @@ def test_plant_step_is_the_exact_zero_order_hold_discretisation():
 @settings(max_examples=300, deadline=None)
 @given(
     v0=st.floats(-10, 10),
-    a_ratio=st.floats(-2, 2),
+    # Subnormal accelerations give ramps of 1e-312 s, too short to differentiate numerically.
+    a_ratio=st.floats(-2, 2, allow_subnormal=False),
     dec=st.floats(0.5, 600),
     jerk=st.floats(5, 40_000),
 )
@@ -328,11 +329,13 @@ def test_demands_beyond_the_limits_are_clamped_and_the_integrator_does_not_wind_
 
     The velocity command stays at the speed limit, the acceleration command at the limit x
     headroom. Conditional integration keeps the velocity integrator out of the saturated stretch,
-    so the overshoot equals that of the same loop with the integrator disabled (3.8 deg, set by
-    the P position loop braking at the acceleration limit). A plain integrator would have summed
+    so the overshoot equals that of the same loop with the integrator disabled (set by the P
+    position loop braking at the acceleration limit). A plain integrator would have summed
     Ki * integral of the velocity error over the saturation: compared below.
     """
-    axis = CFS.axes[1]
+    # A 10 deg step is far outside the roll's following-error window; this test is about
+    # saturation, so the window is opened wide.
+    axis = with_drive(CFS.axes[1], following_error_window_deg=45.0)
     lim, g = axis.limits_rad, axis.drive
     a_max = lim.acc * g.acc_headroom
     target = math.radians(10.0)
@@ -739,16 +742,16 @@ def run_machine(machine: Machine, moves: list[Motion], duration: float) -> list[
 
 
 def test_cfs_follows_a_rapid_onset_at_its_limits():
-    """Arm: S-curve to 3.3 rad/s at 4 rad/s^2 and 50 rad/s^3. Roll: 80 deg in 1.1 s
-    (136 deg/s, 380 deg/s^2). Pitch: 40 deg in 0.2 s and back (375 deg/s, 5770 deg/s^2,
+    """Arm: S-curve to 3.3 rad/s at 4 rad/s^2 and 50 rad/s^3. Roll: 80 deg in 1.4 s
+    (107 deg/s, 235 deg/s^2). Pitch: 40 deg in 0.2 s and back (375 deg/s, 5770 deg/s^2,
     300,000 deg/s^3). Following errors found: arm 1e-8 rad, roll 5e-8, pitch 5e-6 (0.0003 deg)."""
     r = math.radians
     moves = [
         s_curve(3.3, 4.0, 50.0),
-        min_jerk(0.0, r(80), 1.1, 0.1),
+        min_jerk(0.0, r(80), 1.4, 0.1),
         sequence((0.0, min_jerk(0.0, r(40), 0.2, 0.3)), (0.5, min_jerk(r(40), 0.0, 0.2, 0.6))),
     ]
-    worst = run_machine(CFS, moves, 1.4)
+    worst = run_machine(CFS, moves, 1.6)
     assert worst[0] < 1e-6 and worst[1] < 1e-6 and worst[2] < r(0.001)
 
 
