@@ -16,7 +16,7 @@ instant by more than 0.05 G, gondola aligned with the force (Gy = Gx = 0), then 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -280,24 +280,48 @@ def brake(
     )
 
 
-def steady_state(plan: Plan) -> StartState:
-    """The last sample of a plan that ends steady (a brake), as a start state."""
+@dataclass(frozen=True)
+class Held:
+    """A steady state the machine can keep as long as needed: where continuations start.
+
+    The arm turns at a constant speed on the radial curve, the gimbals and the yaw are still; gy,
+    gx are the wanted forces being held. `t` is its run time.
+    """
+
+    start: StartState
+    t: float
+    gy: float
+    gx: float
+
+    def g(self, machine: Machine) -> float:
+        """|G| felt in this state."""
+        return float(kin.g_magnitude(machine.a1, self.start.dq[0], 0.0))
+
+
+def held_at_end(plan: Plan) -> Held:
+    """The steady last sample of a brake plan."""
     traj = plan.trajectory
-    return StartState(
-        q=tuple(map(float, traj.q[-1])),
-        dq=tuple(map(float, traj.dq[-1])),
-        ddq=tuple(map(float, traj.ddq[-1])),
+    return Held(
+        start=StartState(
+            q=tuple(map(float, traj.q[-1])),
+            dq=tuple(map(float, traj.dq[-1])),
+            ddq=tuple(map(float, traj.ddq[-1])),
+        ),
+        t=float(traj.t[-1]),
+        gy=_force_at(plan, "gy", -1),
+        gx=_force_at(plan, "gx", -1),
     )
 
 
 def descent(
-    held: Plan,
+    machine: Machine,
+    held: Held,
     *,
     baseline_g: float,
     settings: PlannerSettings = DEFAULT_SETTINGS,
 ) -> Plan:
-    """From the steady end of `held`: G down to the baseline at the abort rate, the gondola
-    aligned (Gy, Gx to 0), idle, spin-down to rest. Starts at held's last sample.
+    """From a held state: G down to the baseline at the abort rate, the gondola aligned (Gy, Gx
+    to 0), idle, spin-down to rest. Its first sample is the held state.
 
     An abort is not a profile, so its one corner (the plateau turning into the descent) need not
     fit a profile's corner window: where the gimbals cannot follow the take-off, the rounding is
@@ -307,7 +331,10 @@ def descent(
     plan = None
     for window in DESCENT_WINDOWS_S:
         plan = _descent(
-            held, baseline_g=baseline_g, settings=replace(settings, corner_window_s=window)
+            machine,
+            held,
+            baseline_g=baseline_g,
+            settings=replace(settings, corner_window_s=window),
         )
         if not plan.violations:
             break
@@ -318,12 +345,10 @@ def descent(
 DESCENT_WINDOWS_S = (0.5, 1.0, 2.0, 4.0)
 
 
-def _descent(held: Plan, *, baseline_g: float, settings: PlannerSettings) -> Plan:
-    machine = held.machine
+def _descent(machine: Machine, held: Held, *, baseline_g: float, settings: PlannerSettings) -> Plan:
     dt = machine.interpolation_period_s
-    start = steady_state(held)
-    t0 = float(held.trajectory.t[-1])
-    g_now = float(held.trajectory.g[-1])
+    start, t0 = held.start, held.t
+    g_now = held.g(machine)
     w_now = start.dq[0]
     rate = machine.abort_offset_rate_g_s
     pieces_w, pieces_dw = [np.array([w_now])], [np.array([0.0])]
@@ -355,8 +380,8 @@ def _descent(held: Plan, *, baseline_g: float, settings: PlannerSettings) -> Pla
     t = t0 + dt * np.arange(len(w))
     phase = np.where(t <= t_down + 1e-9, ABORT, SPINDOWN)
     fade, _, _ = smoothstep((t - t0) / settings.force_ramp_s)
-    gy = _force_at(held, "gy", -1) * (1.0 - fade)
-    gx = _force_at(held, "gx", -1) * (1.0 - fade)
+    gy = held.gy * (1.0 - fade)
+    gx = held.gx * (1.0 - fade)
     trajectory, violations, series = assemble(
         machine,
         t0=t0,
@@ -376,8 +401,6 @@ def _descent(held: Plan, *, baseline_g: float, settings: PlannerSettings) -> Pla
         trajectory=trajectory,
         violations=tuple(violations),
         command=command,
-        profile=held.profile,
-        piecewise=held.piecewise,
         extras={"jerk": series["jerk"], "gy": gy, "gx": gx},
     )
 
@@ -421,12 +444,12 @@ def remaining(pw: Piecewise, profile_time: float, g_now: float, *, rate_g_s: flo
 
 def resume(
     original: Plan,
-    held: Plan,
+    held: Held,
     *,
     profile_time: float,
     settings: PlannerSettings = DEFAULT_SETTINGS,
 ) -> Plan:
-    """Continue the profile of `original` from the steady end of `held`.
+    """Continue the profile of `original` from a held state.
 
     `profile_time` is the profile's clock (s from its start) when the hold began.
     """
@@ -435,15 +458,15 @@ def resume(
     rest = remaining(
         original.piecewise,
         profile_time,
-        float(held.trajectory.g[-1]),
+        held.g(machine),
         rate_g_s=machine.default_offset_rate_g_s,
     )
     return fly(
         machine,
         rest,
         profile=original.profile,
-        start=steady_state(held),
-        t0=float(held.trajectory.t[-1]),
+        start=held.start,
+        t0=held.t,
         held=True,
         settings=settings,
     )

@@ -9,7 +9,7 @@ from core.library import builtin
 from core.machine import load_machine
 from core.planner import ABORT, HOLD, PROFILE, SPINDOWN, SPINUP, plan
 from core.profile import piecewise
-from core.replan import brake, descent, remaining, resume, shifted
+from core.replan import brake, descent, held_at_end, remaining, resume, shifted
 from core.report import preflight
 
 CFS = load_machine("cfs")
@@ -32,7 +32,7 @@ def aborts():
     out = []
     for k in INSTANTS:
         braked = brake(PLAN, int(k), phase="abort")
-        out.append((int(k), braked, descent(braked, baseline_g=ROR9.baseline_g)))
+        out.append((int(k), braked, descent(CFS, held_at_end(braked), baseline_g=ROR9.baseline_g)))
     return out
 
 
@@ -90,7 +90,7 @@ def test_resume_finishes_the_profile_from_where_it_was_held():
         k = int(np.searchsorted(TRAJ.t, t_hold))
         held = brake(PLAN, k, phase="hold")
         profile_time = TRAJ.t[k] - PLAN.profile_start
-        resumed = resume(PLAN, held, profile_time=profile_time)
+        resumed = resume(PLAN, held_at_end(held), profile_time=profile_time)
         assert resumed.feasible, [str(v) for v in resumed.violations]
         assert_continues(held.trajectory, resumed.trajectory)
         traj = resumed.trajectory
@@ -115,7 +115,7 @@ def test_remaining_command_after_a_hold_in_a_ramp_and_in_a_hold():
 
 def test_a_continuation_can_be_spliced_later():
     held = brake(PLAN, int(INSTANTS[0]), phase="hold")
-    down = descent(held, baseline_g=ROR9.baseline_g)
+    down = descent(CFS, held_at_end(held), baseline_g=ROR9.baseline_g)
     later = shifted(down, dt=1.5, arm_angle=0.75)
     np.testing.assert_allclose(later.trajectory.t, down.trajectory.t + 1.5)
     np.testing.assert_allclose(later.trajectory.q[:, 0], down.trajectory.q[:, 0] + 0.75)
@@ -127,7 +127,7 @@ def test_abort_during_spin_up_spins_down_without_passing_the_baseline():
     spinning = np.flatnonzero(TRAJ.phase == SPINUP)
     k = int(spinning[len(spinning) // 3])
     braked = brake(PLAN, k, phase="abort")
-    down = descent(braked, baseline_g=ROR9.baseline_g)
+    down = descent(CFS, held_at_end(braked), baseline_g=ROR9.baseline_g)
     g = np.concatenate((braked.trajectory.g, down.trajectory.g))
     assert g.max() < ROR9.baseline_g
     assert not down.violations
