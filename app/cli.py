@@ -13,6 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from app.simulate import frames_csv, simulate, summarize
 from core.errors import InvalidInput
 from core.library import builtin_summaries, load_profile
 from core.machine import Machine, load_machine
@@ -75,6 +76,38 @@ def _plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _simulate(args: argparse.Namespace) -> int:
+    profile, machine = _profile_and_machine(args)
+    planned = plan(profile, machine)
+    if not planned.feasible:
+        report = preflight(planned)
+        print(report.model_dump_json(indent=2) if args.json else report.text())
+        print(
+            f"centrifuge simulate: {profile.name!r} cannot be flown on {machine.name}",
+            file=sys.stderr,
+        )
+        return EXIT_INVALID
+    run = simulate(planned, abort_at=args.abort_at, estop_at=args.estop_at)
+    summary = summarize(planned, run)
+    if args.json:
+        print(summary.model_dump_json(indent=2))
+    else:
+        print(
+            f"{summary.profile} on {summary.machine}: {summary.outcome} "
+            f"(state {summary.final_state}) after {summary.duration_s:.2f} s; peak G "
+            f"{summary.peak_g:.3f}, max |G - G_cmd| in the profile "
+            f"{summary.max_g_error_in_profile:.4f} G, max |Gy| {summary.max_abs_gy:.3f} G, "
+            f"max |Gx| {summary.max_abs_gx:.3f} G; {summary.cpu_us_per_tick:.0f} us per tick"
+        )
+        for line in summary.events:
+            print(f"  {line}")
+        for fault in summary.faults:
+            print(f"  ALARM {fault}")
+    if args.out:
+        write_atomically(Path(args.out), frames_csv(planned, run.frames))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="centrifuge", description="Instructor console for human centrifuges (CFS, SDT)."
@@ -96,6 +129,17 @@ def build_parser() -> argparse.ArgumentParser:
     planning.add_argument("--out", help="write the planned trajectory CSV here (only if feasible)")
     planning.add_argument("--json", action="store_true", help="the report as JSON")
     planning.set_defaults(run=_plan)
+
+    sim = sub.add_parser(
+        "simulate", help="fly a profile through the runner and the simulated drives"
+    )
+    sim.add_argument("profile", help="a built-in profile id or a JSON/CSV profile file")
+    sim.add_argument("--machine", help="cfs, sdt or a machine JSON file")
+    sim.add_argument("--out", help="write what the drives did as the trajectory CSV")
+    sim.add_argument("--abort-at", type=float, metavar="S", help="abort at this run time, s")
+    sim.add_argument("--estop-at", type=float, metavar="S", help="E-stop at this run time, s")
+    sim.add_argument("--json", action="store_true", help="the summary as JSON")
+    sim.set_defaults(run=_simulate)
     return parser
 
 

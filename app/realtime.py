@@ -1,0 +1,119 @@
+"""The real-time loop: a dedicated thread that ticks the runner every 5 ms on absolute deadlines.
+
+Deadlines are start + k * period / time_scale on the monotonic high-resolution clock, never "now +
+period", so lateness does not accumulate; simulated time always advances one interpolation period
+per tick (a time scale of 10 runs ten ticks per 5 ms of wall time). A tick that ends after the next
+deadline is an overrun; the loop then runs the next tick at once to catch up.
+
+Python threads share one interpreter lock. The loop sleeps until about half a millisecond before
+its deadline and spins the rest, and the interpreter's switch interval is lowered to 0.5 ms, so
+another thread holding the lock delays a tick by at most about that.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.runner import Runner
+
+SPIN_S = 0.0005
+"""The loop sleeps until this long before a deadline, then spins: sleep wakes up late by ~0.1 ms."""
+
+SWITCH_INTERVAL_S = 0.0005
+
+WINDOW = 12_000
+"""Ticks kept for the statistics: one minute at 200 Hz."""
+
+
+@dataclass(frozen=True)
+class LoopTiming:
+    """How well the loop keeps time, over the last `WINDOW` ticks. Times in milliseconds."""
+
+    ticks: int
+    lateness_p50_ms: float
+    lateness_p99_ms: float
+    lateness_max_ms: float
+    compute_p50_ms: float
+    compute_p99_ms: float
+    compute_max_ms: float
+    overruns: int
+    """Ticks, since the start, that ended after the next deadline."""
+
+
+class RealtimeLoop:
+    """Ticks a runner on its own thread. `time_scale` > 1 runs faster than the wall clock."""
+
+    def __init__(self, runner: Runner, *, time_scale: float = 1.0) -> None:
+        if not (time_scale > 0 and np.isfinite(time_scale)):
+            raise ValueError(f"time_scale = {time_scale!r}: must be a positive number")
+        self.runner = runner
+        self.period = runner.dt / time_scale
+        self._lateness = np.zeros(WINDOW)
+        self._compute = np.zeros(WINDOW)
+        self._ticks = 0
+        self._overruns = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._previous_switch = sys.getswitchinterval()
+
+    def start(self) -> None:
+        if self._thread is not None:
+            return
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        self._thread = threading.Thread(target=self._run, name="realtime-loop", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+        sys.setswitchinterval(self._previous_switch)
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def timing(self) -> LoopTiming:
+        n = min(self._ticks, WINDOW)
+        late = self._lateness[:n] * 1e3
+        compute = self._compute[:n] * 1e3
+
+        def pct(values: np.ndarray, q: float) -> float:
+            return float(np.percentile(values, q)) if len(values) else 0.0
+
+        return LoopTiming(
+            ticks=self._ticks,
+            lateness_p50_ms=pct(late, 50),
+            lateness_p99_ms=pct(late, 99),
+            lateness_max_ms=float(late.max()) if n else 0.0,
+            compute_p50_ms=pct(compute, 50),
+            compute_p99_ms=pct(compute, 99),
+            compute_max_ms=float(compute.max()) if n else 0.0,
+            overruns=self._overruns,
+        )
+
+    def _run(self) -> None:
+        clock = time.perf_counter
+        deadline = clock() + self.period
+        while not self._stop.is_set():
+            remaining = deadline - clock()
+            if remaining > SPIN_S:
+                time.sleep(remaining - SPIN_S)
+            while clock() < deadline:
+                pass
+            woke = clock()
+            self.runner.step()
+            done = clock()
+            slot = self._ticks % WINDOW
+            self._lateness[slot] = woke - deadline
+            self._compute[slot] = done - woke
+            self._ticks += 1
+            deadline += self.period
+            if done > deadline:
+                self._overruns += 1
