@@ -34,7 +34,7 @@ from typing import Literal
 from app.telemetry import Frame, RunState
 from core import kinematics as kin
 from core.arm import Tracker
-from core.drives import Drives, InjectedFault
+from core.drives import Drives, DriveState, InjectedFault
 from core.machine import Machine
 from core.planner import (
     DEFAULT_SETTINGS,
@@ -173,6 +173,8 @@ class Runner:
         self._estop_trackers: dict[int, Tracker] = {}
         self._estop_target: tuple[float, float] = (0.0, 0.0)
         self._external_alarms: dict[str, str] = {}
+        self._failed: str | None = None
+        """Why the runner's own logic failed; once set, every tick is a fail-safe tick."""
         self._replan_inline = replan_inline
         self._executor = None if replan_inline else ThreadPoolExecutor(1, "replan")
         self._subscriptions: list[Subscription] = []
@@ -300,10 +302,15 @@ class Runner:
     def reset(self, *, by: str = "instructor") -> None:
         """Leave estop or fault once the arm is at rest."""
         with self._lock:
+            if self._failed is not None:
+                raise RunRefused(f"{self._failed}; restart the console")
             if self._state not in ("estop", "fault"):
                 raise RunRefused(f"reset is for estop and fault; the machine is {self._state}")
-            if abs(self.drives.status().dq[0]) > REST_RAD_S:
+            status = self.drives.status()
+            if abs(status.dq[0]) > REST_RAD_S:
                 raise RunRefused("the arm is still turning; reset when it is at rest")
+            if DriveState.FAULT_REACTION_ACTIVE in status.states:
+                raise RunRefused("a drive is still braking on its fault reaction; wait for it")
             self._commands.append(_Command("reset", by))
 
     def inject_fault(self, axis: int | str, fault: InjectedFault) -> None:
@@ -321,7 +328,67 @@ class Runner:
     # The tick.
 
     def step(self) -> Frame:
-        """One interpolation period: commands, set-point, drives, felt state, frame."""
+        """One interpolation period: commands, set-point, drives, felt state, frame.
+
+        Never raises: an error in the runner's own logic is a fault like any other. Every drive
+        then brakes on its quick-stop ramp and the machine waits in fault for a reset (`_failsafe`).
+        """
+        try:
+            if self._failed is None:
+                return self._step()
+        except Exception as exc:  # a loop that dies stops nothing: brake instead
+            self._failed = f"internal error, all drives quick-stopped: {type(exc).__name__}: {exc}"
+            self.drives.quick_stop()
+            self._state = "fault"
+            self._mode = "idle"
+            run, self._run = self._run, None
+            if run is not None:
+                self._listeners_safely(
+                    RunEvent("faulted", self._t, run.info.run_id, "runner", self._failed)
+                )
+                self._listeners_safely(
+                    RunEvent("ended", self._t, run.info.run_id, outcome="faulted")
+                )
+        return self._failsafe()
+
+    def _failsafe(self) -> Frame:
+        """A tick with every drive braking or stopped, reporting the error that caused it."""
+        status = self.drives.tick()
+        felt = kin.felt_state(self.machine, status.q, status.dq, status.ddq)
+        frame = Frame(
+            seq=self._seq,
+            t=self._t,
+            state="fault",
+            phase="estop",
+            segment=NO_SEGMENT,
+            g_cmd=None,
+            g=felt.g,
+            gx=felt.gx,
+            gy=felt.gy,
+            gz=felt.gz,
+            q_cmd=tuple(status.q),
+            q=tuple(status.q),
+            dq=tuple(status.dq),
+            ddq=tuple(status.ddq),
+            w=(felt.wx, felt.wy, felt.wz),
+            coupling=(felt.cx, felt.cy, felt.cz),
+            alarms=(str(self._failed), *(str(f) for f in status.faults)),
+        )
+        self._seq += 1
+        self._t += self.dt
+        self.latest = frame
+        for sub in self._subscriptions:
+            sub.put(frame)
+        return frame
+
+    def _listeners_safely(self, event: RunEvent) -> None:
+        for listener in self._listeners:
+            try:
+                listener(event)
+            except Exception:  # a listener's bug must not stop the loop
+                continue
+
+    def _step(self) -> Frame:
         with self._lock:
             commands = list(self._commands)
             self._commands.clear()
@@ -362,7 +429,10 @@ class Runner:
         for sub in self._subscriptions:
             sub.put(frame)
         for sink in self._sinks:
-            sink(frame)
+            try:
+                sink(frame)
+            except Exception:  # a sink's bug (a recorder) must not stop the loop
+                continue
         self._finish_if_done(status)
         return frame
 
@@ -652,5 +722,4 @@ class Runner:
             reason=reason,
             outcome=outcome,
         )
-        for listener in self._listeners:
-            listener(event)
+        self._listeners_safely(event)

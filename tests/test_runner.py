@@ -11,6 +11,7 @@ import pytest
 from app.realtime import RealtimeLoop
 from app.runner import Runner, RunRefused
 from app.simulate import Injection, simulate
+from core.drives import DriveState
 from core.library import builtin, builtin_ids
 from core.machine import load_machine
 from core.planner import plan
@@ -59,7 +60,7 @@ def test_every_builtin_through_the_drives(profile_id):
     assert abs(frames[-1].dq[0]) < 1e-6
 
 
-ABORTS = sorted(RNG.uniform(0.2, ROR9_PLAN.profile_end, 120))
+ABORTS = sorted(RNG.uniform(0.2, ROR9_PLAN.profile_end, 200))
 
 
 @pytest.fixture(scope="module")
@@ -244,3 +245,67 @@ def test_realtime_loop_ticks_every_period():
     assert 180 <= timing.ticks <= 205  # 200 in one second, give or take the start and stop
     assert runner.latest is not None and runner.latest.seq == timing.ticks - 1
     runner.close()
+
+
+PHASE_TRIGGERS = {
+    "spinup": lambda f: f.phase == "spinup" and f.t > 3.0,
+    "profile": lambda f: f.phase == "profile" and f.g > 5.0,
+    "hold": lambda f: f.phase == "hold",
+    "abort": lambda f: f.phase == "abort",
+    "spindown": lambda f: f.phase == "spindown" and abs(f.dq[0]) < 2.0,
+}
+FAULTS = [
+    ("roll", "axis_fault"),
+    ("pitch", "frozen_encoder"),
+    ("roll", "lost_setpoints"),
+    ("arm", "axis_fault"),
+]
+
+
+@pytest.mark.parametrize("phase", list(PHASE_TRIGGERS))
+@pytest.mark.parametrize(("axis", "fault"), FAULTS)
+def test_a_drive_fault_in_every_phase_gets_its_documented_reaction(phase, axis, fault):
+    """Gimbal faults: the run aborts under control (or keeps aborting / spinning down); an arm
+    fault: the E-stop reaction. Either way the machine ends at rest in the fault state."""
+    runner = Runner(CFS, replan_inline=True)
+    events = []
+    runner.on_event(events.append)
+    runner.start(plan(ROR9, CFS, start_q=runner.position()))
+    if phase == "hold":
+        run_until(runner, PHASE_TRIGGERS["profile"])
+        runner.hold(by="test")
+    if phase == "abort":
+        run_until(runner, PHASE_TRIGGERS["profile"])
+        runner.abort("before the fault", by="test")
+    run_until(runner, PHASE_TRIGGERS[phase])
+    runner.inject_fault(axis, fault)
+    frames = []
+    run_until(
+        runner,
+        lambda f: (
+            frames.append(f)
+            or (runner.state == "fault" and abs(f.dq[0]) < 1e-6 and len(frames) > 5)
+        ),
+    )
+    faulted = next(e for e in events if e.kind == "faulted")
+    found = next(i for i, f in enumerate(frames) if f.t >= faulted.t)
+    assert events[-1].kind == "ended" and events[-1].outcome == "faulted"
+    reaction = {f.phase for f in frames[found:]}
+    if axis == "arm":
+        # The arm's drive brakes at its quick-stop deceleration, which adds tangential force:
+        # this reaction's bars are the time to rest and the lateral force.
+        assert "estop" in reaction
+        assert max(abs(f.gy) for f in frames) <= 0.3
+    else:
+        # A frozen encoder or lost set-points are found only after the drive's window and
+        # time-out; from then on G does not rise.
+        assert max(f.g for f in frames[found:]) <= frames[found].g + 0.05
+        if phase in ("spinup", "profile", "hold"):
+            assert "abort" in reaction
+    with pytest.raises(RunRefused):
+        runner.start(plan(ROR9, CFS, start_q=runner.position()))
+    braking = DriveState.FAULT_REACTION_ACTIVE
+    run_until(runner, lambda f: braking not in runner.drives.status().states)
+    runner.reset(by="test")
+    runner.step()
+    assert runner.state == "idle"
