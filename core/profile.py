@@ -539,6 +539,12 @@ def parse_profile_csv(text: str | bytes, *, name: str, source: str) -> Profile:
         lines.pop()
     if not lines:
         raise InvalidInput(source, [Issue("line 1", None, "empty: a CSV profile starts t_s,g")])
+    if len(lines) - 1 > MAX_TABLE_POINTS:
+        # Refused before parsing a million rows only to count them.
+        raise InvalidInput(
+            source,
+            [Issue("(file)", len(lines) - 1, f"rows: at most {MAX_TABLE_POINTS} table points")],
+        )
     issues: list[Issue] = []
     header = [_cell(c) for c in lines[0].split(",")]
     columns = _csv_columns(header, issues)

@@ -725,3 +725,12 @@ def test_load_profile_refuses_unknown_names_and_unreadable_files(tmp_path):
     bad.write_text("t_s,g\n0,1.4\n1,x\n")
     with pytest.raises(InvalidInput, match=r"line 3: g = 'x'"):
         load_profile(str(bad))
+
+
+def test_a_huge_csv_is_refused_by_its_row_count():
+    rows = "t_s,g\n" + "".join(f"{i * 0.01},1.4\n" for i in range(1_000_000))
+    with pytest.raises(InvalidInput) as err:
+        parse_profile_csv(rows, name="huge", source="huge.csv")
+    (issue,) = err.value.issues
+    assert issue.field == "(file)" and issue.value == 1_000_000
+    assert "at most 100000" in issue.rule
