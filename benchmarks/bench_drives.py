@@ -13,22 +13,13 @@ from __future__ import annotations
 
 import math
 import platform
-import time
-from collections.abc import Callable
+
+from timing import best_of
 
 from core.drives import AxisDrive, Drives, DriveState
 from core.machine import Machine, load_machine
 
 Setpoints = list[tuple[tuple[float, ...], tuple[float, ...]]]
-
-
-def best_of(fn: Callable[[], None], repeat: int = 3) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def sine_setpoints(machine: Machine, n_ticks: int) -> Setpoints:
@@ -72,9 +63,9 @@ def main() -> None:
         machine = load_machine(kind)
         setpoints = sine_setpoints(machine, n_ticks)
         for i, axis in enumerate(machine.axes):
-            t = best_of(lambda i=i: servo_steps(machine, i, n_steps))  # noqa: B023
+            t, _ = best_of(lambda i=i: servo_steps(machine, i, n_steps))  # noqa: B023
             print(f"{kind} {axis.name:5s} one servo step: {t * 1e6 / n_steps:.2f} us")
-        t = best_of(lambda: ticks(machine, setpoints))  # noqa: B023
+        t, _ = best_of(lambda: ticks(machine, setpoints))  # noqa: B023
         per_tick = t * 1e6 / n_ticks
         steps = machine.servo_steps_per_tick
         period_us = machine.interpolation_period_s * 1e6

@@ -6,7 +6,8 @@ Run: python benchmarks/bench_planner.py   (prints seconds; nothing is asserted)
 from __future__ import annotations
 
 import platform
-import time
+
+from timing import best_of
 
 from core.library import builtin
 from core.machine import load_machine
@@ -14,15 +15,6 @@ from core.planner import plan
 from core.profile import Hold, Profile
 from core.replan import brake, descent, held_at_end
 from core.report import preflight
-
-
-def best_of(fn, repeat: int) -> tuple[float, object]:
-    best, result = float("inf"), None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, result
 
 
 def main() -> None:
