@@ -23,6 +23,7 @@ import numpy as np
 
 from core import kinematics as kin
 from core.arm import ArmStop, Tracker, smoothstep, speed_on_curve
+from core.checks import check_limits, segment_jerk
 from core.errors import Violation
 from core.machine import Machine
 from core.planner import (
@@ -36,10 +37,8 @@ from core.planner import (
     PlannerSettings,
     StartState,
     assemble,
-    check_limits,
     fly,
     g_piece,
-    segment_jerk,
     spin_piece,
     yaw_ramp_duration,
 )
