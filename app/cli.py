@@ -7,8 +7,13 @@ message on stderr names the field or segment, the value and the limit.
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import json
+import logging
+import os
+import secrets
 import signal
+import socket
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -108,6 +113,79 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+INSTRUCTOR_TOKEN_ENV = "CENTRIFUGE_INSTRUCTOR_TOKEN"
+OBSERVER_TOKEN_ENV = "CENTRIFUGE_OBSERVER_TOKEN"
+
+
+def is_loopback(host: str) -> bool:
+    """A host that only this machine can reach (a name other than localhost counts as not)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _serve(args: argparse.Namespace) -> int:
+    # The web stack is imported here, so the other subcommands start without it.
+    import uvicorn
+
+    from app.auth import Tokens
+    from app.config import ServiceConfig
+    from app.service import create_app
+    from app.store import default_db_path
+    from app.ws import SEND_BUFFER_BYTES
+
+    given = {
+        "instructor": args.instructor_token or os.environ.get(INSTRUCTOR_TOKEN_ENV) or None,
+        "observer": args.observer_token or os.environ.get(OBSERVER_TOKEN_ENV) or None,
+    }
+    missing = [role for role, token in given.items() if token is None]
+    if missing and not is_loopback(args.host):
+        env = {"instructor": INSTRUCTOR_TOKEN_ENV, "observer": OBSERVER_TOKEN_ENV}
+        flags = ", ".join(f"--{role}-token (or ${env[role]})" for role in missing)
+        print(
+            f"centrifuge serve: {args.host} is reachable from other machines; give both tokens "
+            f"explicitly: {flags}",
+            file=sys.stderr,
+        )
+        return EXIT_INVALID
+    tokens = Tokens(**{role: token or secrets.token_urlsafe(24) for role, token in given.items()})
+    config = ServiceConfig(
+        machine=load_machine(args.machine),
+        db_path=Path(args.db) if args.db else default_db_path(),
+        tokens=tokens,
+        time_scale=args.time_scale,
+        watchdog_s=args.watchdog_s,
+    )
+    server = uvicorn.Server(
+        uvicorn.Config(
+            create_app(config),
+            host=args.host,
+            port=args.port,
+            access_log=False,
+            log_level="info",
+            timeout_graceful_shutdown=5,
+        )
+    )
+    # The console's own messages (uvicorn's loggers have their handlers and do not propagate).
+    logging.basicConfig(level=logging.INFO, format="%(levelname)-9s %(name)s: %(message)s")
+    sock = server.config.bind_socket()
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
+    host = f"[{args.host}]" if ":" in args.host else args.host
+    base = f"http://{host}:{sock.getsockname()[1]}/"
+    print(f"centrifuge console for {config.machine.name} at {base}", flush=True)
+    print(f"  run database: {config.db_path}", flush=True)
+    for role in missing:
+        # Made just now and known to nobody else: this line is how the user gets them.
+        print(f"  {role} login: {base}?token={getattr(tokens, role)}", flush=True)
+    if not missing:
+        print("  tokens from the command line or the environment (not shown)", flush=True)
+    server.run(sockets=[sock])
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="centrifuge", description="Instructor console for human centrifuges (CFS, SDT)."
@@ -140,6 +218,26 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--estop-at", type=float, metavar="S", help="E-stop at this run time, s")
     sim.add_argument("--json", action="store_true", help="the summary as JSON")
     sim.set_defaults(run=_simulate)
+
+    serve = sub.add_parser("serve", help="run the console: dashboard, REST API, telemetry")
+    serve.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    serve.add_argument("--port", type=int, default=8000, help="port (0: a free one)")
+    serve.add_argument("--machine", default="cfs", help="cfs, sdt or a machine JSON file")
+    serve.add_argument("--db", help="the SQLite file of profiles and runs (default: XDG data)")
+    serve.add_argument(
+        "--instructor-token", help=f"the instructor's token (or ${INSTRUCTOR_TOKEN_ENV})"
+    )
+    serve.add_argument("--observer-token", help=f"the observer's token (or ${OBSERVER_TOKEN_ENV})")
+    serve.add_argument(
+        "--time-scale", type=float, default=1.0, help="simulated seconds per second (tests, demos)"
+    )
+    serve.add_argument(
+        "--watchdog-s",
+        type=float,
+        default=3.0,
+        help="abort a run whose console sent no heartbeat for this long, s",
+    )
+    serve.set_defaults(run=_serve)
     return parser
 
 
