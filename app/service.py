@@ -12,6 +12,7 @@ origins cannot call the API from a browser.
 
 from __future__ import annotations
 
+import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -92,6 +93,11 @@ def create_app(config: ServiceConfig) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         install_log_redaction(config.tokens)
         console = await run_in_threadpool(Console, config)
+        # Everything made so far (libraries, the machine, the scene) lives as long as the
+        # process: out of the collector's sight, a full collection no longer walks ~100k objects
+        # while holding the interpreter lock (32 ms measured, 6 missed ticks of the 5 ms loop).
+        gc.collect()
+        gc.freeze()
         console.open()
         app.state.console = console
         log.info(

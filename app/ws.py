@@ -71,8 +71,12 @@ class TelemetryHub:
 
     def __init__(self, runner: Runner) -> None:
         self.runner = runner
-        self._walls: list[tuple[int, float] | None] = [None] * RING
-        self._texts: list[tuple[int, str] | None] = [None] * RING
+        # Parallel lists of plain numbers and strings: nothing in them for the garbage collector
+        # to traverse (a tuple per slot would be 32k more objects in every full collection).
+        self._wall_seq = [-1] * RING
+        self._walls = [0.0] * RING
+        self._text_seq = [-1] * RING
+        self._texts = [""] * RING
         self._events: tuple[tuple[int, str], ...] = ()
         self.events_seen = 0
         """Run events so far (a client remembers this to ask for the newer ones)."""
@@ -82,7 +86,9 @@ class TelemetryHub:
     # Loop thread: list item assignment and a tuple rebind, nothing that waits.
 
     def _stamp(self, frame: Frame) -> None:
-        self._walls[frame.seq % RING] = (frame.seq, time.time())
+        slot = frame.seq % RING
+        self._walls[slot] = time.time()
+        self._wall_seq[slot] = frame.seq
 
     def _on_event(self, event: RunEvent) -> None:
         text = json.dumps({**asdict(event), "wall": time.time()}, separators=(",", ":"))
@@ -95,17 +101,15 @@ class TelemetryHub:
     def encode(self, frame: Frame) -> str:
         """The frame's JSON text with its wall time."""
         slot = frame.seq % RING
-        cached = self._texts[slot]
-        if cached is not None and cached[0] == frame.seq:
-            return cached[1]
-        stamp = self._walls[slot]
+        if self._text_seq[slot] == frame.seq:
+            return self._texts[slot]
         # The runner feeds its queues before its sinks: a frame drained at once may not be
-        # stamped yet, and it was made just now.
-        wall = stamp[1] if stamp is not None and stamp[0] == frame.seq else time.time()
+        # stamped yet, and it was made just now. (The wall time is written before its seq.)
+        wall = self._walls[slot] if self._wall_seq[slot] == frame.seq else time.time()
         wire = frame.to_wire()
         wire["wall"] = wall
         text = json.dumps(wire, separators=(",", ":"))
-        self._texts[slot] = (frame.seq, text)
+        self._texts[slot], self._text_seq[slot] = text, frame.seq
         return text
 
     def events_after(self, seen: int) -> tuple[list[str], int]:
