@@ -528,8 +528,10 @@ def test_observer_aborts_and_estops_the_instructor_resets(server, api, observer)
 
 def test_releasing_the_g_stop_aborts_and_a_released_grip_blocks_a_start(server, api, observer):
     assert observer.post("/api/gstop", json={"pressed": True}).json()["gstop"]["pressed"] is True
-    run_id = start(api).json()["run"]["run_id"]
+    run = start(api).json()["run"]
+    run_id = run["run_id"]
     telemetry = server.telemetry()
+    assert telemetry.hello["run"] == run and telemetry.hello["state"] == "running"
     wait_phase(telemetry, "profile")
     reply = observer.post("/api/gstop", json={"pressed": False}).json()
     assert reply["aborted_run"] is True and reply["gstop"]["pressed"] is False
@@ -606,10 +608,20 @@ def test_a_slow_client_is_told_what_it_lost_and_the_others_see_no_gap(server, ap
     assert [b["seq"] for b in batches] == list(range(1, len(batches) + 1))
 
 
-def test_notes_runs_list_and_unknown_runs(server, api, observer):
-    runs = api.get("/api/runs").json()
-    assert runs, "earlier tests made runs"
-    run_id = runs[0]["id"]
+@pytest.fixture()
+def recorded(server, api) -> dict:
+    """The newest run record with an outcome (one is flown when no test has yet)."""
+    runs = [r for r in api.get("/api/runs").json() if r["outcome"]]
+    if runs:
+        return runs[0]
+    run_id = start(api).json()["run"]["run_id"]
+    api.post("/api/run/abort")
+    return wait_record(api, run_id)
+
+
+def test_notes_runs_list_and_unknown_runs(api, observer, recorded):
+    runs = [recorded]
+    run_id = recorded["id"]
     assert api.put(f"/api/runs/{run_id}/notes", json={"notes": "good strain"}).status_code == 204
     assert observer.get(f"/api/runs/{run_id}").json()["run"]["notes"] == "good strain"
     mine = api.get("/api/runs", params={"trainee": runs[0]["trainee"], "limit": 1}).json()
@@ -619,6 +631,16 @@ def test_notes_runs_list_and_unknown_runs(server, api, observer):
     assert api.put("/api/runs/999999/notes", json={"notes": ""}).status_code == 404
     issues = issues_of(api.get("/api/runs", params={"limit": 0}))
     assert issues["limit"]["value"] == "0"
+
+
+def test_a_recorded_run_replays_in_the_3d_view(api, observer, recorded):
+    run = recorded
+    reply = api.post(f"/api/runs/{run['id']}/replay")
+    assert reply.status_code == 200, reply.text
+    frames = run["summary"]["frames"]
+    assert 0 < reply.json()["samples"] <= frames and reply.json()["run_id"] == run["id"]
+    assert observer.post(f"/api/runs/{run['id']}/replay").status_code == 403
+    assert api.post("/api/runs/999999/replay").status_code == 404
 
 
 def test_tokens_never_appear_in_the_logs(server):
