@@ -24,6 +24,8 @@ from app.store import utc_now
 
 GSTOP_REASON = "pilot released the G-stop"
 HEARTBEAT_REASON = "console heartbeat lost"
+CONSOLE_ID_PATTERN = r"^[A-Za-z0-9._:-]{1,100}$"
+"""A console id: the dashboard makes one per browser tab (e.g. a random UUID)."""
 
 
 class GStopStatus(BaseModel):

@@ -42,6 +42,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from app.auth import Role, chosen_subprotocol, websocket_token
 from app.runner import RunEvent, Runner, Subscription
+from app.safety import CONSOLE_ID_PATTERN
 from app.telemetry import Frame
 
 if TYPE_CHECKING:
@@ -52,7 +53,6 @@ POLICY_VIOLATION = 1008
 RING = 16384
 """Frames whose wall time and encoding are kept (more than any client queue holds)."""
 EVENTS_KEPT = 64
-CONSOLE_ID_PATTERN = r"^[A-Za-z0-9._:-]{1,100}$"
 SEND_BUFFER_BYTES = 128 * 1024
 """Kernel send buffer of the server's sockets (`centrifuge serve` sets it on the listening socket;
 accepted ones inherit it). Linux would let it grow to megabytes: a minute of telemetry at 200 Hz

@@ -25,7 +25,7 @@ from app.api.models import (
 from app.console import Console
 from app.preview import plan_series
 from app.runner import RunRefused
-from app.ws import CONSOLE_ID_PATTERN
+from app.safety import CONSOLE_ID_PATTERN
 from core.errors import InvalidInput, Issue
 
 router = APIRouter(prefix="/api", tags=["run control"])

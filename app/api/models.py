@@ -13,10 +13,9 @@ from app.console import ActiveRun
 from app.preview import Series
 from app.realtime import LoopTiming
 from app.recording import RecordingStatus
-from app.safety import GStopStatus, WatchdogStatus
+from app.safety import CONSOLE_ID_PATTERN, GStopStatus, WatchdogStatus
 from app.store import AlarmChange, RunInfo
 from app.telemetry import Frame, RunState
-from app.ws import CONSOLE_ID_PATTERN
 from core.report import PreflightReport
 from core.trajectory import Phase
 
