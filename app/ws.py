@@ -70,7 +70,6 @@ class TelemetryHub:
     every client), and the recent run events."""
 
     def __init__(self, runner: Runner) -> None:
-        self.runner = runner
         # Parallel lists of plain numbers and strings: nothing in them for the garbage collector
         # to traverse (a tuple per slot would be 32k more objects in every full collection).
         self._wall_seq = [-1] * RING
