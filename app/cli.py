@@ -242,9 +242,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    # Piped into `head`, the command ends quietly like any Unix tool.
-    signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     args = build_parser().parse_args(argv)
+    if args.command != "serve":
+        # Piped into `head`, the command ends quietly like any Unix tool. Never the server: with
+        # SIGPIPE's default action, a client closing its socket during a write (a browser tab
+        # closed while telemetry streams) kills the whole console, and its run with it.
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     run: Callable[[argparse.Namespace], int] = args.run
     try:
         return run(args)
