@@ -8,9 +8,10 @@ from fastapi.concurrency import run_in_threadpool
 from app.api.deps import AnyRole, ConsoleDep, InstructorRole
 from app.api.errors import responses
 from app.api.models import PlanResult, ProfileCreated
-from app.api.uploads import parse_upload, read_upload
+from app.api.uploads import located_in_csv, parse_upload, read_upload
 from app.catalog import ProfileDetail, ProfileEntry
 from app.preview import plan_series
+from core.errors import InvalidInput
 from core.planner import plan
 from core.report import preflight
 
@@ -69,7 +70,12 @@ async def upload_profile(
 
     def store() -> ProfileEntry:
         profile, text = parse_upload(upload)
-        return console.catalog.add(profile, kind=upload.kind, text=text)
+        try:
+            return console.catalog.add(profile, kind=upload.kind, text=text)
+        except InvalidInput as error:
+            if upload.kind != "csv":
+                raise
+            raise located_in_csv(error, profile) from None
 
     entry = await run_in_threadpool(store)
     response.headers["Location"] = f"/api/profiles/{entry.id}"

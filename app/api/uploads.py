@@ -19,7 +19,7 @@ from starlette.formparsers import MultiPartException, MultiPartParser
 from app.api.errors import UnsupportedUpload, UploadTooLarge
 from app.store import ProfileKind
 from core.errors import InvalidInput, Issue
-from core.profile import Profile, parse_profile_csv, parse_profile_json
+from core.profile import Profile, Table, _csv_field, parse_profile_csv, parse_profile_json
 
 DEFAULT_CSV_NAME = "uploaded profile"
 
@@ -71,6 +71,17 @@ def parse_upload(upload: Upload) -> tuple[Profile, str]:
     else:
         profile = parse_profile_json(upload.data, source=upload.source)
     return profile, upload.data.decode("utf-8-sig")  # UTF-8: the parser accepted it
+
+
+def located_in_csv(error: InvalidInput, profile: Profile) -> InvalidInput:
+    """The machine's objections to a parsed CSV profile (which name its fields as a JSON profile
+    would, `segments[0].g[k]`) located at the lines of the file: a CSV that parsed has no blank
+    or broken line, so table row k is line k + 2."""
+    table = profile.segments[0]
+    assert isinstance(table, Table), "a CSV profile is one table"
+    lines = list(range(2, len(table.t_s) + 2))
+    issues = [Issue(_csv_field(i.field, lines), i.value, i.rule) for i in error.issues]
+    return InvalidInput(error.source, issues)
 
 
 async def _from_form(request: Request, body: bytes) -> Upload:
