@@ -11,10 +11,11 @@ Server -> client, JSON text messages, `seq` counting messages on this connection
 - then every `batch_interval_s` (20 ms) while there is something to say:
   `{"type": "frames", "seq", "dropped", "sent_at", "events": [...], "frames": [...]}` where
   `frames` are the 5 ms frames since the last message (`Frame.to_wire()` plus `wall`, the Unix
-  time at which the loop made it), `dropped` how many frames this client lost since the last
-  message because it read too slowly (they were the oldest; the frame `seq` numbers skip exactly
-  that many), `events` the run events since the last message (`{"kind", "t", "run_id", "by",
-  "reason", "outcome", "wall"}`), `sent_at` the Unix time the message was put together.
+  time at which the loop made it; at most 500 a message, so a backlog comes in several),
+  `dropped` how many frames this client lost since the last message because it read too slowly
+  (they were the oldest; the frame `seq` numbers skip exactly that many), `events` the run events
+  since the last message (`{"kind", "t", "run_id", "by", "reason", "outcome", "wall"}`),
+  `sent_at` the Unix time the message was put together.
 - `{"type": "error", "detail"}` for a client message it could not use.
 
 Client -> server: `{"type": "heartbeat", "console_id": "..."}` (instructor only) keeps the run this
@@ -41,6 +42,7 @@ from pydantic import BaseModel, Field, ValidationError
 from starlette.websockets import WebSocketDisconnect
 
 from app.auth import Role, chosen_subprotocol, websocket_token
+from app.config import MAX_QUEUE_FRAMES
 from app.runner import RunEvent, Runner, Subscription
 from app.safety import CONSOLE_ID_PATTERN
 from app.telemetry import Frame
@@ -50,9 +52,11 @@ if TYPE_CHECKING:
 
 PROTOCOL_VERSION = 1
 POLICY_VIOLATION = 1008
-RING = 16384
+RING = 2 * MAX_QUEUE_FRAMES
 """Frames whose wall time and encoding are kept (more than any client queue holds)."""
 EVENTS_KEPT = 64
+MAX_FRAMES_PER_MESSAGE = 500
+"""About 160 kB of JSON."""
 SEND_BUFFER_BYTES = 128 * 1024
 """Kernel send buffer of the server's sockets (`centrifuge serve` sets it on the listening socket;
 accepted ones inherit it). Linux would let it grow to megabytes: a minute of telemetry at 200 Hz
@@ -182,12 +186,18 @@ class TelemetrySession:
                 events, seen = self.hub.events_after(seen)
                 if not (frames or dropped or events):
                     continue
-                seq += 1
-                body = ",".join(self.hub.encode(f) for f in frames)
-                await self.websocket.send_text(
-                    f'{{"type":"frames","seq":{seq},"dropped":{dropped},'
-                    f'"sent_at":{time.time()!r},"events":[{",".join(events)}],"frames":[{body}]}}'
-                )
+                # A client that was behind gets its backlog in several messages, none too big
+                # to parse at once (and below the 1 MiB limit of common WebSocket clients).
+                for start in range(0, max(len(frames), 1), MAX_FRAMES_PER_MESSAGE):
+                    seq += 1
+                    part = frames[start : start + MAX_FRAMES_PER_MESSAGE]
+                    body = ",".join(self.hub.encode(f) for f in part)
+                    await self.websocket.send_text(
+                        f'{{"type":"frames","seq":{seq},"dropped":{dropped},'
+                        f'"sent_at":{time.time()!r},"events":[{",".join(events)}],'
+                        f'"frames":[{body}]}}'
+                    )
+                    dropped, events = 0, []
 
     async def _read(self) -> None:
         while True:

@@ -587,7 +587,7 @@ def test_a_slow_client_is_told_what_it_lost_and_the_others_see_no_gap(server, ap
     assert slow.hello["type"] == "hello"
     slow.paused.set()
     start(api, "gor-0.1")
-    time.sleep(2.0)  # frames pile up behind the slow reader's full socket buffers
+    time.sleep(3.5)  # frames pile up behind its full socket buffers, then its 2 s queue fills
     slow.paused.clear()
     time.sleep(0.5)
     api.post("/api/run/abort")
@@ -602,9 +602,10 @@ def test_a_slow_client_is_told_what_it_lost_and_the_others_see_no_gap(server, ap
     # Each message's `dropped` is exactly the gap before its first frame.
     last = None
     for batch in batches:
-        if last is not None:
+        if last is not None and batch["frames"]:
             assert batch["frames"][0]["seq"] - last - 1 == batch["dropped"]
-        last = batch["frames"][-1]["seq"]
+        last = batch["frames"][-1]["seq"] if batch["frames"] else last
+    assert max(len(b["frames"]) for b in batches) <= 500  # a backlog comes in parts
     assert [b["seq"] for b in batches] == list(range(1, len(batches) + 1))
 
 
