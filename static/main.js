@@ -44,6 +44,7 @@ class Dashboard {
     this.view = new View3D(this, { onDocument: (doc) => this.control.listenForEscape(doc) });
     this.rates = { at: performance.now(), frames: 0, paints: 0 };
     this.stopped = false;
+    this.control.refresh();
   }
 
   async start() {
