@@ -85,8 +85,9 @@ export function chartSpecs(machine, limits, source) {
       phases: true,
       limits: [{ value: limits.maxG, side: "above" }],
       traces: [
-        { label: source === "plan" ? "planned" : "actual", key: "g", channel: CHANNEL.g, color: COLOUR.g, width: 2 },
-        { label: "command", key: "g_cmd", channel: CHANNEL.gCmd, color: COLOUR.command, dash: [5, 3] },
+        { label: source === "plan" ? "planned" : "actual", key: "g", channel: CHANNEL.g, color: COLOUR.g, width: 3 },
+        // Drawn thin on top of the actual G: where they agree the command is its white core.
+        { label: "command", key: "g_cmd", channel: CHANNEL.gCmd, color: COLOUR.command },
       ],
     },
     {

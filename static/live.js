@@ -9,6 +9,11 @@ import { EnvelopeRing } from "./ring.js";
 
 const HISTORY_S = 64;
 const BUCKET_S = 0.1;
+// Charts are redrawn at most this often: at 60 s over a chart's ~600 px a frame at 60 Hz would
+// move the traces by 0.15 px, and a software-rendered canvas costs the same for that as for a
+// whole new picture (30 Hz halves the page's drawing time; the readouts still follow every
+// animation frame).
+const CHART_PERIOD_MS = 33;
 
 export class LivePanel {
   constructor(machine, limits) {
@@ -28,11 +33,13 @@ export class LivePanel {
     this.phases = new Uint8Array(points);
     this.latest = null;
     this.dirty = false;
+    this.chartsDirty = false;
+    this.chartsDrawnAt = -Infinity;
     this.planPeak = null;
     this.windowS = Number($("#window-s").value);
     $("#window-s").addEventListener("change", (event) => {
       this.windowS = Number(event.target.value);
-      this.dirty = true;
+      this.chartsDirty = true;
     });
 
     const container = $("#live-charts");
@@ -41,7 +48,8 @@ export class LivePanel {
       const chart = chartFigure(spec, { values: true, height: null });
       container.append(chart.figure);
       chart.ys = spec.traces.map((trace) => this.ys[trace.channel]);
-      chart.plot.maxGap = 3 * BUCKET_S; // frames skipped or lost: a gap, not a straight line
+      // Frames skipped or lost: a gap, not a straight line (merged groups span up to 1 s).
+      chart.plot.maxGap = 1.5;
       return chart;
     });
     this.readouts = this.buildReadouts();
@@ -83,6 +91,7 @@ export class LivePanel {
     }
     this.latest = frames[frames.length - 1];
     this.dirty = true;
+    this.chartsDirty = true;
   }
 
   // A frame from GET /api/run (while the WebSocket is down): readouts only.
@@ -91,11 +100,16 @@ export class LivePanel {
     this.dirty = true;
   }
 
-  render() {
-    if (!this.dirty || this.latest === null) return;
-    this.dirty = false;
-    this.renderReadouts(this.latest);
-    this.renderCharts();
+  render(now) {
+    if (this.dirty && this.latest !== null) {
+      this.dirty = false;
+      this.renderReadouts(this.latest);
+    }
+    if (this.chartsDirty && now - this.chartsDrawnAt >= CHART_PERIOD_MS) {
+      this.chartsDirty = false;
+      this.chartsDrawnAt = now;
+      this.renderCharts();
+    }
   }
 
   renderReadouts(frame) {
@@ -117,7 +131,10 @@ export class LivePanel {
     const ring = this.ring;
     if (ring.count === 0) return;
     const now = ring.lastTime;
-    const n = ring.window(now - this.windowS, this.xs, this.ys, this.phases);
+    // About one pair of extremes per pixel column: more points only cost drawing time.
+    const columns = Math.max(50, this.charts[0].figure.clientWidth - 60);
+    const merge = Math.max(1, Math.ceil(this.windowS / BUCKET_S / columns));
+    const n = ring.window(now - this.windowS, this.xs, this.ys, this.phases, merge);
     for (let i = 0; i < n; i++) this.xs[i] -= now;
     const values = this.values;
     for (const chart of this.charts) {

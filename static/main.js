@@ -101,9 +101,9 @@ class Dashboard {
   frame() {
     if (this.stopped) return;
     if (this.live.latest) this.control.applyFrame(this.live.latest);
-    this.live.render();
-    this.rates.paints += 1;
     const now = performance.now();
+    this.live.render(now);
+    this.rates.paints += 1;
     if (now - this.rates.at >= 1000) this.renderLinkRates(now);
     requestAnimationFrame(() => this.frame());
   }

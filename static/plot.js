@@ -4,6 +4,7 @@
 
 const MARGIN = { left: 46, right: 8, top: 8, bottom: 18 };
 const FONT = "11px system-ui, sans-serif";
+const INSET = 3;
 
 let palette = null;
 
@@ -38,7 +39,7 @@ export function niceStep(span, count) {
 }
 
 export class Plot {
-  // traces: [{color, width = 1.5, dash = []}]; minSpan: the y range at least; include: values
+  // traces: [{color, width = 1}]; minSpan: the y range at least; include: values
   // the y range always holds (e.g. 0); limits: [{value, side: "above" | "below", trace}] (trace:
   // the one trace it bounds, else all); maxGap: x distance beyond which a line is broken.
   // Values are numbers, NaN where there is none (a gap).
@@ -51,6 +52,8 @@ export class Plot {
     this.limits = limits;
     this.maxGap = maxGap;
     this.last = null;
+    this.layer = null;
+    this.gridKey = "";
     this.observer = new ResizeObserver(() => {
       if (this.last) this.draw(this.last);
     });
@@ -75,19 +78,38 @@ export class Plot {
       canvas.height = height;
     }
     const p = colours();
-    ctx.setTransform(ratio, 0, 0, ratio, 0, 0);
     const w = width / ratio;
     const hgt = height / ratio;
-    ctx.fillStyle = p.background;
-    ctx.fillRect(0, 0, w, hgt);
     const plotW = w - MARGIN.left - MARGIN.right;
     const plotH = hgt - MARGIN.top - MARGIN.bottom;
-    if (plotW < 10 || plotH < 10 || !(x1 > x0)) return;
+    if (plotW < 10 || plotH < 10 || !(x1 > x0)) {
+      ctx.setTransform(1, 0, 0, 1, 0, 0);
+      ctx.fillStyle = p.background;
+      ctx.fillRect(0, 0, width, height);
+      return;
+    }
 
     const [y0, y1] = this.yRange(xs, ys, n, x0, x1);
     const px = (x) => MARGIN.left + ((x - x0) / (x1 - x0)) * plotW;
-    const py = (y) => MARGIN.top + (1 - (y - y0) / (y1 - y0)) * plotH;
-    this.grid(ctx, p, { x0, x1, y0, y1, px, py, plotW, plotH, xLabel });
+    // A trace along the range's edge stays in sight: INSET px inside the plot area.
+    const py = (y) => MARGIN.top + INSET + (1 - (y - y0) / (y1 - y0)) * (plotH - 2 * INSET);
+    // The background, grid and labels change only with the ranges and the size: drawn once
+    // into a layer that is then copied (text and grid lines are most of a redraw's cost).
+    const key = `${width}x${height}@${ratio}:${x0}:${x1}:${y0}:${y1}`;
+    if (key !== this.gridKey) {
+      this.gridKey = key;
+      this.layer ||= document.createElement("canvas");
+      this.layer.width = width;
+      this.layer.height = height;
+      const layer = this.layer.getContext("2d");
+      layer.setTransform(ratio, 0, 0, ratio, 0, 0);
+      layer.fillStyle = p.background;
+      layer.fillRect(0, 0, w, hgt);
+      this.grid(layer, p, { x0, x1, y0, y1, px, py, plotW, plotH, xLabel });
+    }
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.drawImage(this.layer, 0, 0);
+    ctx.setTransform(ratio, 0, 0, ratio, 0, 0);
 
     ctx.save();
     ctx.beginPath();
@@ -152,16 +174,16 @@ export class Plot {
       lo = 0;
       hi = this.minSpan;
     }
-    const span = hi - lo;
-    if (span < this.minSpan) {
+    if (hi - lo < this.minSpan) {
       const mid = (hi + lo) / 2;
       lo = mid - this.minSpan / 2;
       hi = mid + this.minSpan / 2;
-    } else {
-      lo -= span * 0.05;
-      hi += span * 0.05;
     }
-    return [lo, hi];
+    // Out to whole grid steps: the axes keep still while the data moves inside them.
+    const step = niceStep(hi - lo, 5);
+    // (A rounding crumb past a grid line, -1e-12 rpm at rest, does not add a whole step.)
+    const crumb = 1e-6;
+    return [Math.floor(lo / step + crumb) * step, Math.ceil(hi / step - crumb) * step];
   }
 
   grid(ctx, p, { x0, x1, y0, y1, px, py, plotW, plotH, xLabel }) {
@@ -194,8 +216,7 @@ export class Plot {
 
   line(ctx, trace, xs, ys, n, x0, x1, px, py) {
     ctx.strokeStyle = trace.color;
-    ctx.lineWidth = trace.width || 1.5;
-    ctx.setLineDash(trace.dash || []);
+    ctx.lineWidth = trace.width || 1;
     ctx.beginPath();
     let open = false;
     let previousX = -Infinity;
@@ -211,16 +232,21 @@ export class Plot {
       open = true;
     }
     ctx.stroke();
-    ctx.setLineDash([]);
   }
 
   phaseStrip(ctx, p, xs, phases, n, px, plotH) {
     const top = MARGIN.top + plotH - 4;
-    for (let i = 0; i + 1 < n; i++) {
-      const colour = p.phases[phases[i]];
-      if (!colour) continue;
-      ctx.fillStyle = colour;
-      ctx.fillRect(px(xs[i]), top, Math.max(1, px(xs[i + 1]) - px(xs[i])), 4);
+    let from = 0;
+    for (let i = 1; i <= n; i++) {
+      if (i < n && phases[i] === phases[from]) continue;
+      // One rectangle per run of a phase.
+      const colour = p.phases[phases[from]];
+      if (colour && i - 1 > from) {
+        ctx.fillStyle = colour;
+        ctx.fillRect(px(xs[from]), top, Math.max(1, px(xs[i - 1]) - px(xs[from])), 4);
+      }
+      from = i;
     }
   }
+
 }

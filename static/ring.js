@@ -63,26 +63,63 @@ export class EnvelopeRing {
     this.lastTime = time;
   }
 
-  // The buckets from time `from` on, as two points each (first and second extreme in the
-  // order they happened), written into the caller's arrays (2 x capacity long): x in s, y per
-  // channel, phase per point. Returns the number of points.
-  window(from, xs, ys, phases) {
+  // The buckets from time `from` on, `merge` at a time (groups aligned to whole multiples of
+  // `merge` buckets, so they do not change as the window slides), as two points per group:
+  // its two extremes in the order they happened. Written into the caller's arrays (2 x
+  // capacity long): x in s, y per channel, phase per point. Returns the number of points.
+  window(from, xs, ys, phases, merge = 1) {
     let n = 0;
-    const half = this.bucketS / 2;
-    for (let k = this.count - 1; k >= 0; k--) {
-      const i = (this.head - k + this.capacity) % this.capacity;
-      const x = this.start[i];
-      if (x + this.bucketS < from) continue;
+    const first = Math.floor(from / this.bucketS);
+    let k = this.count - 1;
+    while (k >= 0 && this.bucketAt(k) < first) k--;
+    while (k >= 0) {
+      const group = Math.floor(this.bucketAt(k) / merge);
+      const startK = k;
+      while (k >= 0 && Math.floor(this.bucketAt(k) / merge) === group) k--;
+      const members = startK - k;
+      const i0 = this.slot(startK);
+      const x = this.start[i0];
       xs[n] = x;
-      xs[n + 1] = x + half;
-      phases[n] = phases[n + 1] = this.phase[i];
+      xs[n + 1] = x + (members * this.bucketS) / 2;
+      phases[n] = phases[n + 1] = this.phase[this.slot(k + 1)];
       for (let c = 0; c < this.channels; c++) {
-        const firstLo = this.rising[c][i] === 1;
-        ys[c][n] = firstLo ? this.lo[c][i] : this.hi[c][i];
-        ys[c][n + 1] = firstLo ? this.hi[c][i] : this.lo[c][i];
+        const lo = this.lo[c];
+        const hi = this.hi[c];
+        const rising = this.rising[c];
+        let low = NaN;
+        let high = NaN;
+        let lowAt = 0;
+        let highAt = 0;
+        for (let m = 0; m < members; m++) {
+          const i = this.slot(startK - m);
+          if (Number.isNaN(lo[i])) continue;
+          // Position of each extreme in time: 2m for the earlier of the bucket's pair.
+          const loPos = rising[i] === 1 ? 2 * m : 2 * m + 1;
+          const hiPos = rising[i] === 1 ? 2 * m + 1 : 2 * m;
+          if (!(lo[i] >= low)) {
+            low = lo[i];
+            lowAt = loPos;
+          }
+          if (!(hi[i] <= high)) {
+            high = hi[i];
+            highAt = hiPos;
+          }
+        }
+        const lowFirst = lowAt < highAt;
+        ys[c][n] = lowFirst ? low : high;
+        ys[c][n + 1] = lowFirst ? high : low;
       }
       n += 2;
     }
     return n;
+  }
+
+  // The ring slot of the k-th newest bucket (k = 0: the newest) and its bucket number.
+  slot(k) {
+    return (this.head - k + this.capacity) % this.capacity;
+  }
+
+  bucketAt(k) {
+    return Math.round(this.start[this.slot(k)] / this.bucketS);
   }
 }

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 
 from tests.service_harness import INSTRUCTOR, OBSERVER, ServerProcess, wait_for
@@ -224,6 +225,47 @@ def test_a_typed_token_logs_in_and_a_wrong_one_is_refused(tab):
     tab.page.click("#logout")
     tab.page.wait_for_selector("#login-token")
     assert tab.page.evaluate("sessionStorage.getItem('centrifuge.token')") is None
+
+
+# The browser's ring buffer of live telemetry.
+
+RING_WINDOW = """async ([t, v, merge, from]) => {
+  const { EnvelopeRing } = await import("/static/ring.js");
+  const ring = new EnvelopeRing({ channels: 1, bucketS: 0.1, capacity: 64 });
+  for (let i = 0; i < t.length; i++) ring.push(t[i], [v[i] === null ? NaN : v[i]], 0);
+  const xs = new Float64Array(128), ys = [new Float64Array(128)], phases = new Uint8Array(128);
+  const n = ring.window(from, xs, ys, phases, merge);
+  return { x: Array.from(xs.slice(0, n)), y: Array.from(ys[0].slice(0, n)) };
+}"""
+
+
+@pytest.mark.parametrize("merge", [1, 3])
+def test_the_ring_buffer_keeps_each_groups_extremes_in_the_order_they_came(tab, merge):
+    rng = np.random.default_rng(merge)
+    t = np.arange(2000) * 0.005 + 0.0025  # 10 s of 5 ms frames
+    v = np.cumsum(rng.normal(size=t.size))
+    v[1500:1560] = np.nan  # 0.3 s without a value: a gap
+    tab.open()
+    start = t[-1] - 5.0
+    got = tab.page.evaluate(
+        RING_WINDOW, [t.tolist(), [None if np.isnan(x) else x for x in v], merge, start]
+    )
+    # What the window must hold, from the samples themselves: the buckets of 0.1 s from the
+    # window's start (the ring keeps 64), grouped `merge` at a time, each group's min and max
+    # (float32, as stored) in the order they happened.
+    bucket = np.floor(t / 0.1).astype(int)
+    kept = bucket >= max(np.floor(start / 0.1), bucket[-1] - 63)
+    expected = []
+    for group in np.unique(bucket[kept] // merge):
+        values = np.float32(v[kept][bucket[kept] // merge == group])
+        if np.all(np.isnan(values)):
+            expected += [np.nan, np.nan]
+            continue
+        lo, hi = np.nanargmin(values), np.nanargmax(values)
+        pair = [values[lo], values[hi]] if lo <= hi else [values[hi], values[lo]]
+        expected += [float(x) for x in pair]
+    assert np.array_equal(np.array(got["y"], dtype=float), expected, equal_nan=True)
+    assert np.all(np.diff(got["x"]) > 0)
 
 
 # Profiles.
