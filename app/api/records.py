@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Query
+from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.responses import StreamingResponse
 
 from app.api.deps import AnyRole, ConsoleDep, InstructorRole
@@ -17,6 +17,9 @@ from core.machine import machine_from_dict
 
 router = APIRouter(prefix="/api/runs", tags=["run records"])
 
+RunId = Annotated[int, Path(ge=1, le=2**63 - 1, description="a run's id (SQLite integer)")]
+"""Bounded like the database's integers: a larger id is a 422, not an overflow deep in the store."""
+
 REPLAY_POINTS = 20_000
 """Samples a replay loads into the 3D view (every 5 ms up to ~100 s runs, evenly fewer beyond)."""
 
@@ -26,7 +29,7 @@ def list_runs(
     console: ConsoleDep,
     _: AnyRole,
     limit: Annotated[int, Query(ge=1, le=10_000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,
     trainee: str | None = None,
 ) -> list[RunInfo]:
     """Runs newest first with their outcome and summary figures; `trainee` filters by name."""
@@ -34,7 +37,7 @@ def list_runs(
 
 
 @router.get("/{run_id}", response_model=RunDetail, responses=responses(401, 404))
-def get_run(run_id: int, console: ConsoleDep, _: AnyRole) -> RunDetail:
+def get_run(run_id: RunId, console: ConsoleDep, _: AnyRole) -> RunDetail:
     """One run: outcome, who stopped it and why, figures, notes, the profile and machine as they
     were, and the alarms over the run."""
     record = console.store.get_run(run_id)
@@ -56,7 +59,7 @@ def get_run(run_id: int, console: ConsoleDep, _: AnyRole) -> RunDetail:
     },
 )
 def telemetry_csv(
-    run_id: int, console: ConsoleDep, _: AnyRole, commanded: bool = False
+    run_id: RunId, console: ConsoleDep, _: AnyRole, commanded: bool = False
 ) -> StreamingResponse:
     """Every stored frame as the trajectory CSV (t, phase, segment, g_cmd, g, gx, gy, gz,
     q1..qN, dq1..dqN, ddq1..ddqN, wx, wy, wz; `commanded` adds q1_cmd..qN_cmd), streamed."""
@@ -70,7 +73,7 @@ def telemetry_csv(
 
 @router.get("/{run_id}/series", response_model=Series, responses=responses(401, 404, 422))
 def run_series(
-    run_id: int,
+    run_id: RunId,
     console: ConsoleDep,
     _: AnyRole,
     max_points: Annotated[int, Query(ge=10, le=20_000)] = MAX_POINTS,
@@ -82,13 +85,13 @@ def run_series(
 
 
 @router.put("/{run_id}/notes", status_code=204, responses=responses(401, 403, 404, 422, 503))
-def set_notes(run_id: int, body: NotesRequest, console: ConsoleDep, _: InstructorRole) -> None:
+def set_notes(run_id: RunId, body: NotesRequest, console: ConsoleDep, _: InstructorRole) -> None:
     """Replace the instructor's notes on a run (also after it ended)."""
     console.store.set_notes(run_id, body.notes)
 
 
 @router.post("/{run_id}/replay", response_model=Replaying, responses=responses(401, 403, 404, 409))
-def replay(run_id: int, console: ConsoleDep, _: InstructorRole) -> Replaying:
+def replay(run_id: RunId, console: ConsoleDep, _: InstructorRole) -> Replaying:
     """Load a recorded run into the 3D view to scrub through (shown while the machine is idle)."""
     view = console.view
     if view is None:
