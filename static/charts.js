@@ -206,8 +206,17 @@ export function numbers(list) {
 
 // Draws a plan or recorded series (app/preview.py Series) into freshly made charts inside
 // `container`; marks[chart id] are times to flag in red (violations).
-export function drawSeries(container, series, specs, { marks = {}, height = 120 } = {}) {
+const drawn = new WeakMap();
+
+// Empties a container of series charts.
+export function clearSeries(container) {
+  for (const chart of drawn.get(container) || []) chart.plot.dispose();
+  drawn.delete(container);
   container.replaceChildren();
+}
+
+export function drawSeries(container, series, specs, { marks = {}, height = 120 } = {}) {
+  clearSeries(container);
   const xs = numbers(series.t);
   const n = xs.length;
   const x0 = n ? xs[0] : 0;
@@ -222,5 +231,6 @@ export function drawSeries(container, series, specs, { marks = {}, height = 120 
     chart.plot.draw({ xs, ys, n, x0, x1, marks: marks[spec.id] || [], xLabel: (x) => `${x.toFixed(0)} s` });
     charts.push(chart);
   }
+  drawn.set(container, charts);
   return charts;
 }

@@ -1,7 +1,7 @@
 // Past runs: the list with outcome, trainee, peak G and who stopped a run and why; one run's
 // plots (GET /api/runs/{id}/series), alarms, instructor notes and the CSV download.
 
-import { chartSpecs, drawSeries } from "./charts.js";
+import { chartSpecs, clearSeries, drawSeries } from "./charts.js";
 import { $, clock, fixed, h, localTime, replace } from "./dom.js";
 
 const LISTED = 100;
@@ -13,6 +13,7 @@ export class RunHistory {
     this.detail = $("#run-detail");
     this.selected = null;
     this.pending = null;
+    this.charts = null; // the shown run's chart container
   }
 
   // Coalesces calls that come in bursts (several run events at once).
@@ -104,7 +105,9 @@ export class RunHistory {
         saved.textContent = `Not saved: ${error.message}`;
       }
     };
+    if (this.charts) clearSeries(this.charts);
     const charts = h("div", { class: "chart-stack" });
+    this.charts = charts;
     replace(
       this.detail,
       h("h3", {}, `Run ${run.id}: ${detail.profile.name || run.profile_id}, ${run.trainee}`),

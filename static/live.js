@@ -1,6 +1,6 @@
 // The live panel: frames go into the ring buffer as they arrive (cheap: a few comparisons per
-// channel); the readouts and strip charts are redrawn on animation frames only, and only when
-// something new came in.
+// channel); the readouts and strip charts are redrawn from the page's animation-frame loop
+// (main.js), only when something new came in.
 
 import { CHANNEL, CHANNELS, PHASE_CODE, axisIndex, chartFigure, chartSpecs, frameValues } from "./charts.js";
 import { $, fixed, h, setData, setText } from "./dom.js";
@@ -9,11 +9,6 @@ import { EnvelopeRing } from "./ring.js";
 
 const HISTORY_S = 64;
 const BUCKET_S = 0.1;
-// Charts are redrawn at most this often: at 60 s over a chart's ~600 px a frame at 60 Hz would
-// move the traces by 0.15 px, and a software-rendered canvas costs the same for that as for a
-// whole new picture (30 Hz halves the page's drawing time; the readouts still follow every
-// animation frame).
-const CHART_PERIOD_MS = 33;
 
 export class LivePanel {
   constructor(machine, limits) {
@@ -33,13 +28,11 @@ export class LivePanel {
     this.phases = new Uint8Array(points);
     this.latest = null;
     this.dirty = false;
-    this.chartsDirty = false;
-    this.chartsDrawnAt = -Infinity;
     this.planPeak = null;
     this.windowS = Number($("#window-s").value);
     $("#window-s").addEventListener("change", (event) => {
       this.windowS = Number(event.target.value);
-      this.chartsDirty = true;
+      this.dirty = true;
     });
 
     const container = $("#live-charts");
@@ -91,7 +84,6 @@ export class LivePanel {
     }
     this.latest = frames[frames.length - 1];
     this.dirty = true;
-    this.chartsDirty = true;
   }
 
   // A frame from GET /api/run (while the WebSocket is down): readouts only.
@@ -100,16 +92,11 @@ export class LivePanel {
     this.dirty = true;
   }
 
-  render(now) {
-    if (this.dirty && this.latest !== null) {
-      this.dirty = false;
-      this.renderReadouts(this.latest);
-    }
-    if (this.chartsDirty && now - this.chartsDrawnAt >= CHART_PERIOD_MS) {
-      this.chartsDirty = false;
-      this.chartsDrawnAt = now;
-      this.renderCharts();
-    }
+  render() {
+    if (!this.dirty || this.latest === null) return;
+    this.dirty = false;
+    this.renderReadouts(this.latest);
+    this.renderCharts();
   }
 
   renderReadouts(frame) {

@@ -14,6 +14,7 @@ import { View3D } from "./view3d.js";
 
 const POLL_MS = 1000;
 const SLOW_FPS = 20;
+const PAINT_PERIOD_MS = 1000 / 30;
 
 class Dashboard {
   constructor(api, role, machine) {
@@ -44,6 +45,7 @@ class Dashboard {
     this.view = new View3D(this, { onDocument: (doc) => this.control.listenForEscape(doc) });
     this.rates = { at: performance.now(), frames: 0, paints: 0 };
     this.stopped = false;
+    this.paintedAt = -Infinity;
     this.control.refresh();
   }
 
@@ -97,12 +99,18 @@ class Dashboard {
     if (!this.stopped) this.pollTimer = setTimeout(() => this.poll(), POLL_MS);
   }
 
-  // The animation-frame loop: everything drawn is drawn here, at most once per frame.
+  // The animation-frame loop: everything that changes with the telemetry is drawn here, on
+  // every other frame of a 60 Hz display. At 60 s over a chart's ~600 px a 60 Hz redraw would
+  // move the traces 0.15 px, and without a GPU every changed frame is composited again in
+  // software over the whole page: 30 Hz halves that cost and still reads as smooth motion.
   frame() {
     if (this.stopped) return;
-    if (this.live.latest) this.control.applyFrame(this.live.latest);
     const now = performance.now();
-    this.live.render(now);
+    if (now - this.paintedAt >= PAINT_PERIOD_MS - 4) {
+      this.paintedAt = now;
+      if (this.live.latest) this.control.applyFrame(this.live.latest);
+      this.live.render();
+    }
     this.rates.paints += 1;
     if (now - this.rates.at >= 1000) this.renderLinkRates(now);
     requestAnimationFrame(() => this.frame());
@@ -132,10 +140,15 @@ class Dashboard {
 
 let dashboard = null;
 
+// A dashboard that was running is left by reloading the page: every handler it set goes with
+// the document (a second login must not answer one click twice).
 function showLogin(message = "") {
   if (dashboard) {
     dashboard.stop();
     dashboard = null;
+    session.setLoginMessage(message);
+    location.reload();
+    return;
   }
   $("#app").hidden = true;
   $("#login-screen").hidden = false;
@@ -182,4 +195,4 @@ $("#logout").addEventListener("click", () => {
 session.takeTokenFromUrl();
 const saved = session.token();
 if (saved) login(saved);
-else showLogin();
+else showLogin(session.takeLoginMessage());

@@ -60,8 +60,10 @@ export class Plot {
     this.observer.observe(canvas);
   }
 
-  setLimits(limits) {
-    this.limits = limits;
+  // The chart is gone (its figure replaced): stop watching its size.
+  dispose() {
+    this.observer.disconnect();
+    this.last = null;
   }
 
   // xs, ys[trace]: arrays of n points; [x0, x1] the time range shown; marks: times to flag in

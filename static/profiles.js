@@ -1,7 +1,7 @@
 // The profile library: built-in and uploaded profiles, details, upload with located errors,
 // delete, and the plan preview with the pre-flight report (POST /api/profiles/{id}/plan).
 
-import { chartSpecs, drawSeries } from "./charts.js";
+import { chartSpecs, clearSeries, drawSeries } from "./charts.js";
 import { $, clock, fixed, h, replace } from "./dom.js";
 import { csvIssueView, jsonIssueView } from "./issues.js";
 
@@ -84,7 +84,7 @@ export class ProfileLibrary {
     this.renderList();
     replace(this.details, h("p", { class: "muted" }, "Loading…"));
     replace(this.status, "Planning…");
-    this.charts.replaceChildren();
+    clearSeries(this.charts);
     this.report.replaceChildren();
     try {
       const detail = await this.app.api.get(`/api/profiles/${encodeURIComponent(profileId)}`);
@@ -246,7 +246,7 @@ export class ProfileLibrary {
     }
     this.app.setSelection({ profileId: null, report: null });
     this.details.replaceChildren();
-    this.charts.replaceChildren();
+    clearSeries(this.charts);
     this.report.replaceChildren();
     replace(this.status, "Select a profile.");
     await this.refresh();

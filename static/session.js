@@ -4,6 +4,7 @@
 const TOKEN_KEY = "centrifuge.token";
 const CONSOLE_KEY = "centrifuge.console-id";
 const STARTED_KEY = "centrifuge.started-run";
+const MESSAGE_KEY = "centrifuge.login-message";
 
 // A login URL (/?token=...) leaves the token in the address bar and the history: keep it for
 // this tab and put the URL back without it.
@@ -50,4 +51,15 @@ export function startedRun() {
 export function setStartedRun(runId) {
   if (runId === null) sessionStorage.removeItem(STARTED_KEY);
   else sessionStorage.setItem(STARTED_KEY, String(runId));
+}
+
+// Why the login screen shows, across the reload that leaves a dashboard.
+export function setLoginMessage(text) {
+  if (text) sessionStorage.setItem(MESSAGE_KEY, text);
+}
+
+export function takeLoginMessage() {
+  const text = sessionStorage.getItem(MESSAGE_KEY) || "";
+  sessionStorage.removeItem(MESSAGE_KEY);
+  return text;
 }

@@ -210,7 +210,7 @@ def test_a_login_url_leaves_no_token_in_the_address_bar_or_any_request(tab, serv
     assert "token" not in tab.page.url
 
 
-def test_a_typed_token_logs_in_and_a_wrong_one_is_refused(tab):
+def test_a_typed_token_logs_in_and_a_wrong_one_is_refused(tab, api):
     tab.open()
     tab.page.wait_for_selector("#login-token")
     assert tab.page.is_hidden("#app")
@@ -225,6 +225,18 @@ def test_a_typed_token_logs_in_and_a_wrong_one_is_refused(tab):
     tab.page.click("#logout")
     tab.page.wait_for_selector("#login-token")
     assert tab.page.evaluate("sessionStorage.getItem('centrifuge.token')") is None
+    # Logged in again (as the instructor), the page answers a file once, not once per login.
+    tab.page.fill("#login-token", INSTRUCTOR)
+    tab.page.press("#login-token", "Enter")
+    tab.page.wait_for_selector("#role:text-is('instructor')")
+    before = len(api.get("/api/profiles").json())
+    data = json.dumps({**LONG_HOLD, "name": "Uploaded once"}).encode()
+    tab.page.set_input_files(
+        "#profile-upload", {"name": "once.json", "mimeType": "application/json", "buffer": data}
+    )
+    tab.page.wait_for_selector("#plan-verdict[data-feasible='true']")
+    names = [p["name"] for p in api.get("/api/profiles").json()]
+    assert len(names) == before + 1 and names.count("Uploaded once") == 1
 
 
 # The browser's ring buffer of live telemetry.
