@@ -5,6 +5,10 @@ import { chartSpecs, clearSeries, drawSeries } from "./charts.js";
 import { $, clock, fixed, h, localTime, replace } from "./dom.js";
 
 const LISTED = 100;
+// A run that ended gets its outcome in the record a moment later (the recorder writes it after
+// its last frames): the list asks again until it is there.
+const OUTCOME_RETRY_MS = 500;
+const OUTCOME_RETRIES = 20;
 
 export class RunHistory {
   constructor(app) {
@@ -13,16 +17,38 @@ export class RunHistory {
     this.detail = $("#run-detail");
     this.selected = null;
     this.pending = null;
+    this.again = false;
+    this.retries = 0;
     this.charts = null; // the shown run's chart container
   }
 
-  // Coalesces calls that come in bursts (several run events at once).
+  // Calls in a burst (several run events at once) share one request, and one more after it if
+  // any came while it was under way (it may have been answered before what they announce).
   refresh() {
-    if (this.pending) return this.pending;
+    if (this.pending) {
+      this.again = true;
+      return this.pending;
+    }
     this.pending = this.load().finally(() => {
       this.pending = null;
+      if (this.again) {
+        this.again = false;
+        this.refresh();
+      }
     });
     return this.pending;
+  }
+
+  // Runs without an outcome other than the active one: their records are not closed yet.
+  awaitOutcomes(runs) {
+    const active = this.app.control.activeRun;
+    const open = runs.some((r) => !r.outcome && (active === null || r.id !== active.run_id));
+    if (!open) {
+      this.retries = 0;
+    } else if (this.retries < OUTCOME_RETRIES) {
+      this.retries += 1;
+      setTimeout(() => this.refresh(), OUTCOME_RETRY_MS);
+    }
   }
 
   async load() {
@@ -37,6 +63,7 @@ export class RunHistory {
       replace(this.body, h("tr", {}, h("td", { colspan: 7, class: "muted" }, "No runs yet.")));
       return;
     }
+    this.awaitOutcomes(runs);
     replace(
       this.body,
       runs.map((run) => {

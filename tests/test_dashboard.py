@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -280,6 +282,38 @@ def test_the_ring_buffer_keeps_each_groups_extremes_in_the_order_they_came(tab, 
     assert np.all(np.diff(got["x"]) > 0)
 
 
+SDT_CHANNELS = """async (machine) => {
+  const charts = await import("/static/charts.js");
+  const { machineLimits } = await import("/static/limits.js");
+  const limits = machineLimits(machine);
+  const angles = charts.chartSpecs(machine, limits, "plan").find((s) => s.id === "angles");
+  const frame = {
+    g_cmd: null, g: 1, gx: 0, gy: 0, gz: 1, q: [0, 0.1, 0.2, 0.3], dq: [Math.PI, 0, 0, 0],
+    w: [0, 0, 0], coupling: [0, 0, 0],
+  };
+  const values = charts.frameValues(frame, charts.axisIndex(machine), new Float64Array(15));
+  return {
+    keys: angles.traces.map((t) => t.key),
+    live: angles.traces.map((t) => values[t.channel]),
+    rpm: values[charts.CHANNEL.armRpm],
+    armMaxRpm: limits.armMaxRpm,
+  };
+}"""
+
+
+def test_an_sdt_plots_yaw_and_reads_each_angle_from_its_own_joint(tab):
+    sdt = json.loads(
+        subprocess.check_output([sys.executable, "-m", "app", "machine", "sdt", "--json"])
+    )
+    tab.open()
+    got = tab.page.evaluate(SDT_CHANNELS, sdt)
+    assert got["keys"] == ["roll_deg", "pitch_deg", "yaw_deg"]  # the Series fields
+    # SDT joints: q1 arm, q2 yaw, q3 roll, q4 pitch (the paper's numbering).
+    assert got["live"] == pytest.approx(np.degrees([0.2, 0.3, 0.1]))
+    assert got["rpm"] == pytest.approx(30.0)  # pi rad/s
+    assert got["armMaxRpm"] == pytest.approx(sdt["axes"][0]["max_vel_deg_s"] / 6.0)
+
+
 # Profiles.
 
 
@@ -430,15 +464,20 @@ def test_a_run_streams_live_charts_and_the_abort_button_stops_it(tab, api, long_
     assert api.get("/api/run").json()["state"] == "running"
     tab.shot("run_live")
 
+    tab.page.click("#hold")
+    tab.wait_text("#phase", "^hold$")
+    assert tab.page.is_disabled("#hold") and tab.text("#remaining") == "held"
+    tab.page.click("#resume")
+    tab.wait_text("#phase", "^profile$")
     tab.page.click("#abort")
     tab.wait_text("#phase", "^abort|spindown$")
     wait_idle(tab, api)
     run = record(api, run_id)
     assert run["outcome"] == "aborted" and run["aborted_by"] == "instructor"
     assert run["abort_reason"] == "Abort button on the dashboard"
-    row = tab.page.locator(f"#runs tr[data-run='{run_id}']")
+    row = tab.page.locator(f"#runs tr[data-run='{run_id}'][data-outcome='aborted']")
     row.wait_for()
-    assert "aborted" in row.inner_text() and "Abort button on the dashboard" in row.inner_text()
+    assert "Abort button on the dashboard" in row.inner_text()
     assert LONG_HOLD["name"] in row.inner_text()
     assert not [u for u in tab.urls[1:] if INSTRUCTOR in u]
 
@@ -452,7 +491,7 @@ def test_escape_aborts_and_the_history_shows_the_recorded_run(tab, api, long_hol
     wait_idle(tab, api)
     run = record(api, run_id)
     assert run["outcome"] == "aborted" and run["abort_reason"] == "Escape key on the dashboard"
-    row = tab.page.locator(f"#runs tr[data-run='{run_id}']")
+    row = tab.page.locator(f"#runs tr[data-run='{run_id}'][data-outcome='aborted']")
     row.wait_for()
     assert "Viper" in row.inner_text() and "Escape key on the dashboard" in row.inner_text()
 
