@@ -1,0 +1,64 @@
+"""The 3D view through the real console's own port (`centrifuge serve`), in headless Chromium.
+
+The page is refused without a token; with one, it renders the machine and follows a live run: the
+picture moves as the arm turns (viser draws its labels inside the canvas, so the scene's poses
+themselves are checked against the kinematics in tests/test_scene.py).
+"""
+
+from __future__ import annotations
+
+import time
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from tests.service_harness import OBSERVER, ServerProcess, wait_for
+from tests.test_view_proxy import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, middle, rendered
+
+
+@pytest.fixture(scope="module")
+def console(tmp_path_factory):
+    server = ServerProcess(tmp_path_factory.mktemp("view") / "console.db", time_scale=1.0)
+    yield server
+    server.stop()
+
+
+def screenshot(page, name: str) -> np.ndarray:
+    ARTIFACTS.mkdir(exist_ok=True)
+    path = ARTIFACTS / name
+    page.screenshot(path=str(path))
+    return iio.imread(path).astype(float)[..., :3]
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(), reason=f"no Chromium at {CHROMIUM}")
+def test_the_view_follows_a_live_run_through_the_console_port(console):
+    from playwright.sync_api import sync_playwright
+
+    api = console.client("instructor")
+    assert api.post("/api/run", json={"profile_id": "ror-7g", "trainee": "view"}).status_code == 202
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1000, "height": 700})
+            refused = page.goto(f"{console.base}/view/")
+            assert refused is not None and refused.status == 401
+            reply = page.goto(f"{console.base}/view/?token={OBSERVER}")
+            assert reply is not None and reply.status == 200
+            page.wait_for_selector("canvas", timeout=20_000)
+            wait_for(lambda: api.get("/api/run").json()["phase"] == "profile", 60.0, "the profile")
+            first = screenshot(page, "view_console_live.png")
+            end = time.monotonic() + 30.0
+            while not rendered(first) and time.monotonic() < end:
+                time.sleep(0.25)
+                first = screenshot(page, "view_console_live.png")
+            time.sleep(1.0)
+            second = screenshot(page, "view_console_live_1s_later.png")
+        finally:
+            browser.close()
+            api.post("/api/run/abort", json={"reason": "test over"})
+    assert rendered(first), (
+        "the machine is not in the picture (test-artifacts/view_console_live.png)"
+    )
+    moved = np.abs(middle(second) - middle(first)).max(axis=-1) > 30.0
+    assert moved.mean() > 0.001, "the view did not follow the turning arm"
