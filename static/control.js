@@ -17,10 +17,12 @@ export class RunControl {
     this.state = "idle";
     this.phase = null;
     this.activeRun = null; // ActiveRun (app/console.py) of the run in progress, if known
-    this.plan = null; // {runId, durationS, peakG} of that run
+    this.plan = null; // that run's plan: {durationS, heldS, heldAt}
     this.lastBeat = 0;
     this.beatS = BEAT_FALLBACK_S;
     this.busy = false;
+    this.gstopReleased = false;
+    this.overrunsSeen = null;
     this.el = {
       state: $("#state"),
       phase: $("#phase"),
@@ -172,19 +174,24 @@ export class RunControl {
       return;
     }
     if (report) {
-      this.plan = { runId: run.run_id, durationS: report.duration_s, peakG: report.peak_g };
-      this.app.live.setPlanPeak(report.peak_g);
+      this.setPlan(report);
     } else if (!known || this.plan === null) {
       try {
         const planned = await this.app.api.get("/api/run/plan");
-        if (planned.run.run_id === run.run_id) {
-          this.plan = { runId: run.run_id, durationS: planned.report.duration_s, peakG: planned.report.peak_g };
-          this.app.live.setPlanPeak(planned.report.peak_g);
-        }
+        if (planned.run.run_id === run.run_id) this.setPlan(planned.report);
       } catch {
         this.plan = null;
       }
     }
+  }
+
+  setPlan(report) {
+    this.plan = {
+      durationS: report.duration_s,
+      heldS: 0, // run time spent in holds so far
+      heldAt: null, // run time the present hold began
+    };
+    this.app.live.setPlanPeak(report.peak_g);
   }
 
   // GET /api/run (polled): the run, G-stop, watchdog, loop and recording.
@@ -215,7 +222,9 @@ export class RunControl {
     setText($("#loop-compute"), `${fixed(loop.compute_p99_ms, 2)} ms`);
     const overruns = $("#loop-overruns");
     setText(overruns, String(loop.overruns));
-    setData(overruns, "level", this.overrunsSeen !== undefined && loop.overruns > this.overrunsSeen ? "warn" : "ok");
+    // Warn while the count grows (a tick missed since the last poll), not for old misses.
+    const growing = this.overrunsSeen !== null && loop.overruns > this.overrunsSeen;
+    setData(overruns, "level", growing ? "warn" : "ok");
     this.overrunsSeen = loop.overruns;
     const rec = status.recording;
     const recording = $("#recording");
@@ -235,6 +244,13 @@ export class RunControl {
   // The latest frame (every animation frame while telemetry flows).
   applyFrame(frame) {
     const changed = frame.state !== this.state || frame.phase !== this.phase;
+    if (this.plan && frame.phase !== this.phase) {
+      if (frame.phase === "hold") this.plan.heldAt = frame.t;
+      else if (this.phase === "hold" && this.plan.heldAt !== null) {
+        this.plan.heldS += frame.t - this.plan.heldAt;
+        this.plan.heldAt = null;
+      }
+    }
     this.state = frame.state;
     this.phase = frame.phase;
     const { el } = this;
@@ -254,7 +270,9 @@ export class RunControl {
     if (frame.phase === "hold") return "held";
     if (frame.phase === "abort" || frame.phase === "estop") return "stopping";
     if (!this.plan) return "–";
-    return clock(Math.max(0, this.plan.durationS - frame.t));
+    // After a hold the rest of the plan runs later by the time held (about: resuming replans).
+    const left = clock(Math.max(0, this.plan.durationS + this.plan.heldS - frame.t));
+    return this.plan.heldS > 0 ? `≈ ${left}` : left;
   }
 
   renderAlarms(alarms) {

@@ -3,7 +3,6 @@
 // command by more than the machine's tolerance), "alarm" (beyond a limit).
 
 const WARN_SHARE = 0.9;
-const RAD_S_TO_RPM = 60 / (2 * Math.PI);
 
 export function machineLimits(machine) {
   const axes = {};
@@ -11,14 +10,13 @@ export function machineLimits(machine) {
     axes[axis.name] = {
       min: axis.min_deg,
       max: axis.max_deg,
-      maxVelDegS: axis.max_vel_deg_s,
     };
   }
   const arm = machine.axes[0];
   return {
     maxG: machine.max_g,
     gTolerance: machine.max_corner_deviation_g,
-    armMaxRpm: (arm.max_vel_deg_s * Math.PI) / 180 * RAD_S_TO_RPM,
+    armMaxRpm: arm.max_vel_deg_s / 6, // 360 deg a turn, 60 s a minute
     axes,
   };
 }
@@ -50,5 +48,3 @@ export function gLevel(g, gCmd, limits, planPeak = null) {
   if (gCmd !== null && gCmd !== undefined && Math.abs(g - gCmd) > limits.gTolerance) return "warn";
   return "ok";
 }
-
-export { RAD_S_TO_RPM };
