@@ -1,6 +1,12 @@
-"""Storage failing under a run: the console in this process with a capped database (a full disk)."""
+"""Storage failing under a run: the console in this process with a capped database (a full disk),
+or with its database made read-only in the middle of a run."""
 
 from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -21,20 +27,28 @@ def filler(i: int, points: int) -> dict:
     ]}  # fmt: skip
 
 
-@pytest.fixture()
-def console(tmp_path):
+@contextlib.contextmanager
+def serving(db_path: Path, *, db_max_bytes: int | None = None):
     config = ServiceConfig(
         machine=load_machine("cfs"),
-        db_path=tmp_path / "console.db",
+        db_path=db_path,
         tokens=Tokens(INSTRUCTOR, OBSERVER),
         time_scale=4.0,
         view=False,
-        db_max_bytes=CAP_BYTES,
+        db_max_bytes=db_max_bytes,
     )
     server = ServerThread(create_app(config))
-    server.wait_healthy()
-    yield server
-    server.stop()
+    try:
+        server.wait_healthy()
+        yield server
+    finally:
+        server.stop()
+
+
+@pytest.fixture()
+def console(tmp_path):
+    with serving(tmp_path / "console.db", db_max_bytes=CAP_BYTES) as server:
+        yield server
 
 
 def storage_alarms(api) -> list[str]:
@@ -85,3 +99,61 @@ def test_a_full_disk_raises_an_alarm_and_the_run_still_aborts(console):
         assert lost > 0 and record["summary"]["frames"] > 0
         left = [f"run {run_id}: {lost} telemetry frame(s) were not stored"]
         wait_for(lambda: api.get("/api/run").json()["alarms"] == left, 5.0, "the final alarm")
+
+
+@contextlib.contextmanager
+def immutable(*paths: Path):
+    """Files no one may write, root included (who ignores modes): chattr +i, undone on leaving."""
+    if os.geteuid() != 0:
+        pytest.skip("chattr +i needs root; the store's own tests cover unwritable modes")
+    done: list[Path] = []
+    try:
+        for path in paths:
+            result = subprocess.run(["chattr", "+i", str(path)], capture_output=True, text=True)
+            if result.returncode != 0:
+                pytest.skip(f"cannot make {path} immutable: {result.stderr.strip()}")
+            done.append(path)
+        yield
+    finally:
+        for path in done:
+            subprocess.run(["chattr", "-i", str(path)], check=True)
+
+
+def test_a_database_gone_read_only_mid_run_raises_alarms_and_the_run_still_aborts(tmp_path):
+    db = tmp_path / "console.db"
+    with serving(db) as console, console.client() as api:
+        reply = api.post("/api/run", json={"profile_id": "ror-9g", "trainee": "Lt. Locked"})
+        assert reply.status_code == 202, reply.text
+        run_id = reply.json()["run"]["run_id"]
+
+        def written() -> int:
+            recording = api.get("/api/run").json()["recording"]
+            return recording["frames_written"] if recording else 0
+
+        wait_for(lambda: written() > 0, 10.0, "the first stored telemetry")
+        # WAL mode: the run's writes go to the -wal file first, the database at checkpoints.
+        with immutable(db, Path(f"{db}-wal")):
+            wait_for(lambda: storage_alarms(api), 10.0, "the storage alarm")
+            (alarm,) = storage_alarms(api)
+            assert f"run {run_id}: telemetry not stored" in alarm
+            assert api.get("/api/run").json()["state"] == "running"
+
+            assert api.post("/api/run/abort", json={"reason": "locked"}).status_code == 202
+            console.wait_state("idle", timeout=60)
+            wait_for(
+                lambda: "could not be closed" in " ".join(api.get("/api/run").json()["alarms"]),
+                10.0,
+                "the alarm that the outcome is not stored",
+            )
+            (alarm,) = [a for a in api.get("/api/run").json()["alarms"] if "closed" in a]
+            assert f"run {run_id} (aborted)" in alarm and "interrupted at the next start" in alarm
+            # Nothing else can be recorded: a start is refused before the arm moves.
+            again = api.post("/api/run", json={"profile_id": "ror-9g", "trainee": "Lt. Locked"})
+            assert again.status_code == 503, again.text
+            assert console.state() == "idle"
+
+    # Writable again: the next console marks the run interrupted and keeps what was stored.
+    with serving(db) as console, console.client() as api:
+        record = wait_record(api, run_id)
+        assert record["outcome"] == "interrupted"
+        assert record["summary"]["frames"] > 0
