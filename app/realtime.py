@@ -8,10 +8,21 @@ deadline is an overrun; the loop then runs the next tick at once to catch up.
 Python threads share one interpreter lock. The loop sleeps until about half a millisecond before
 its deadline and spins the rest, and the interpreter's switch interval is lowered to 0.5 ms, so
 another thread holding the lock delays a tick by at most about that.
+
+The operating system must also run the loop thread when it wakes. On a host whose cores are busy
+(the web server's own threads, browsers, other programs) a normal thread waits its turn for
+milliseconds, so a loop at the wall clock's pace asks for real-time scheduling (SCHED_FIFO at
+`RT_PRIORITY`): allowed for root, with CAP_SYS_NICE, or with an RLIMIT_RTPRIO of at least
+`RT_PRIORITY` (`docker run --ulimit rtprio=10`, systemd's `LimitRTPRIO=10`). Where it is not
+allowed the loop runs as a normal thread and `LoopTiming.scheduling` says why. A faster-than-real
+loop (a simulation) never asks: it spins most of its time and at real-time priority would starve
+the rest of the host.
 """
 
 from __future__ import annotations
 
+import logging
+import os
 import sys
 import threading
 import time
@@ -21,10 +32,16 @@ import numpy as np
 
 from app.runner import Runner
 
+log = logging.getLogger(__name__)
+
 SPIN_S = 0.0005
 """The loop sleeps until this long before a deadline, then spins: sleep wakes up late by ~0.1 ms."""
 
 SWITCH_INTERVAL_S = 0.0005
+
+RT_PRIORITY = 10
+"""SCHED_FIFO priority of the loop thread: above every normal thread, below the kernel's interrupt
+threads (50), which must still preempt it."""
 
 WINDOW = 12_000
 """Ticks kept for the statistics: one minute at 200 Hz."""
@@ -43,6 +60,8 @@ class LoopTiming:
     compute_max_ms: float
     overruns: int
     """Ticks, since the start, that ended after the next deadline."""
+    scheduling: str
+    """How the operating system schedules the loop thread: "SCHED_FIFO 10", or "normal" and why."""
 
 
 class RealtimeLoop:
@@ -60,6 +79,7 @@ class RealtimeLoop:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._previous_switch = sys.getswitchinterval()
+        self._scheduling = "normal (not started)"
 
     def start(self) -> None:
         if self._thread is not None:
@@ -74,6 +94,11 @@ class RealtimeLoop:
             self._thread.join(timeout)
             self._thread = None
         sys.setswitchinterval(self._previous_switch)
+
+    @property
+    def native_id(self) -> int | None:
+        """The operating system's id of the loop thread (for `chrt -p`, `top -H`), if running."""
+        return None if self._thread is None else self._thread.native_id
 
     @property
     def running(self) -> bool:
@@ -96,9 +121,17 @@ class RealtimeLoop:
             compute_p99_ms=pct(compute, 99),
             compute_max_ms=float(compute.max()) if n else 0.0,
             overruns=self._overruns,
+            scheduling=self._scheduling,
         )
 
     def _run(self) -> None:
+        self._scheduling = (
+            _ask_realtime()
+            if self.period >= self.runner.dt
+            else "normal (faster than real time: a simulation)"
+        )
+        if "refused" in self._scheduling:
+            log.warning("the real-time loop runs as a %s", self._scheduling)
         clock = time.perf_counter
         deadline = clock() + self.period
         while not self._stop.is_set():
@@ -117,3 +150,17 @@ class RealtimeLoop:
             deadline += self.period
             if done > deadline:
                 self._overruns += 1
+
+
+def _ask_realtime() -> str:
+    """Make the calling thread SCHED_FIFO at RT_PRIORITY if the system allows it; say what it is."""
+    if not hasattr(os, "sched_setscheduler"):
+        return "normal (this system has no SCHED_FIFO)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+    except OSError as exc:
+        return (
+            f"normal (SCHED_FIFO {RT_PRIORITY} refused: {exc.strerror}; needs root, CAP_SYS_NICE "
+            f"or an rtprio limit of at least {RT_PRIORITY})"
+        )
+    return f"SCHED_FIFO {RT_PRIORITY}"

@@ -226,6 +226,11 @@ export class RunControl {
     const growing = this.overrunsSeen !== null && loop.overruns > this.overrunsSeen;
     setData(overruns, "level", growing ? "warn" : "ok");
     this.overrunsSeen = loop.overruns;
+    // A loop refused real-time priority keeps time only while the host's cores are not busy.
+    const scheduling = $("#loop-scheduling");
+    setText(scheduling, loop.scheduling.startsWith("SCHED_FIFO") ? "real-time" : "normal");
+    scheduling.title = loop.scheduling;
+    setData(scheduling, "level", loop.scheduling.includes("refused") ? "warn" : "ok");
     const rec = status.recording;
     const recording = $("#recording");
     if (rec) {

@@ -459,6 +459,11 @@ def test_a_run_streams_live_charts_and_the_abort_button_stops_it(tab, api, long_
         assert canvas.evaluate(CANVAS_PIXELS)["lit"] > 300
     assert tab.text("#phase") in ("profile", "spinup")
     assert re.fullmatch(r"\d+ frames/s", tab.text("#telemetry-rate"))
+    # At 20x the loop is a simulation: a normal thread, and the page shows the server's reason.
+    scheduling = tab.page.locator("#loop-scheduling")
+    assert scheduling.text_content() == "normal"
+    assert scheduling.get_attribute("title") == running["loop"]["scheduling"]
+    assert "simulation" in running["loop"]["scheduling"]
     # The page's heartbeats keep the watched run going past the watchdog's time-out.
     time.sleep(WATCHDOG_S * 1.5)
     assert api.get("/api/run").json()["state"] == "running"

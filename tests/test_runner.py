@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
 import pytest
 
-from app.realtime import RealtimeLoop
+from app.realtime import RT_PRIORITY, RealtimeLoop
 from app.runner import Runner, RunRefused
 from app.simulate import Injection, simulate
 from core.drives import DriveState
@@ -245,6 +246,51 @@ def test_realtime_loop_ticks_every_period():
     assert 180 <= timing.ticks <= 205  # 200 in one second, give or take the start and stop
     assert runner.latest is not None and runner.latest.seq == timing.ticks - 1
     runner.close()
+
+
+def loop_policy(loop: RealtimeLoop) -> tuple[int, int]:
+    """The loop thread's scheduling policy and priority, as the operating system has them."""
+    policy = os.sched_getscheduler(loop.native_id)
+    return policy, os.sched_getparam(loop.native_id).sched_priority
+
+
+def test_a_loop_at_wall_clock_pace_runs_real_time_where_allowed_and_says_so():
+    real, fast = RealtimeLoop(Runner(CFS)), RealtimeLoop(Runner(CFS), time_scale=4.0)
+    for loop in (real, fast):
+        loop.start()
+    time.sleep(0.2)
+    try:
+        policy, priority = loop_policy(real)
+        if policy == os.SCHED_FIFO:
+            assert priority == RT_PRIORITY
+            assert real.timing().scheduling == f"SCHED_FIFO {RT_PRIORITY}"
+        else:
+            assert real.timing().scheduling.startswith(f"normal (SCHED_FIFO {RT_PRIORITY} refused")
+        # A simulation spins through most of its time: never at real-time priority.
+        assert loop_policy(fast) == (os.SCHED_OTHER, 0)
+        assert fast.timing().scheduling == "normal (faster than real time: a simulation)"
+    finally:
+        for loop in (real, fast):
+            loop.stop()
+            loop.runner.close()
+
+
+def test_a_refused_real_time_priority_leaves_a_normal_loop_that_says_why(monkeypatch):
+    def refuse(*_):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    loop = RealtimeLoop(Runner(CFS))
+    loop.start()
+    time.sleep(0.2)
+    try:
+        assert loop_policy(loop) == (os.SCHED_OTHER, 0)
+        scheduling = loop.timing().scheduling
+        assert scheduling.startswith("normal (SCHED_FIFO 10 refused: Operation not permitted;")
+        assert loop.timing().ticks > 20  # it keeps time all the same
+    finally:
+        loop.stop()
+        loop.runner.close()
 
 
 PHASE_TRIGGERS = {
