@@ -17,10 +17,18 @@ milliseconds, so a loop at the wall clock's pace asks for real-time scheduling (
 allowed the loop runs as a normal thread and `LoopTiming.scheduling` says why. A faster-than-real
 loop (a simulation) never asks: it spins most of its time and at real-time priority would starve
 the rest of the host.
+
+Python's cyclic garbage collector runs in whichever thread allocates when its counts are due, and
+holds the interpreter lock while it works: 1 to 5 ms measured in the web server's thread under 50
+clients, long enough to make the loop miss a tick. So while a loop runs it owns the collector
+(`_Collector`): automatic collection is off and the loop collects right after a tick, in the slack
+before the next deadline, with the interpreter's own thresholds, and a full collection at most
+every `FULL_COLLECTION_S`.
 """
 
 from __future__ import annotations
 
+import gc
 import logging
 import os
 import sys
@@ -42,6 +50,11 @@ SWITCH_INTERVAL_S = 0.0005
 RT_PRIORITY = 10
 """SCHED_FIFO priority of the loop thread: above every normal thread, below the kernel's interrupt
 threads (50), which must still preempt it."""
+
+FULL_COLLECTION_S = 30.0
+"""Wall time between the loop's full collections (about 5 ms each with the service's start-up
+objects frozen, `gc.freeze()`); younger generations are collected as often as the interpreter
+would."""
 
 WINDOW = 12_000
 """Ticks kept for the statistics: one minute at 200 Hz."""
@@ -133,6 +146,14 @@ class RealtimeLoop:
         if "refused" in self._scheduling:
             log.warning("the real-time loop runs as a %s", self._scheduling)
         clock = time.perf_counter
+        collector = _Collector.take_over()
+        try:
+            self._tick_until_stopped(clock, collector)
+        finally:
+            if collector is not None:
+                collector.hand_back()
+
+    def _tick_until_stopped(self, clock, collector: _Collector | None) -> None:
         deadline = clock() + self.period
         while not self._stop.is_set():
             remaining = deadline - clock()
@@ -150,6 +171,8 @@ class RealtimeLoop:
             deadline += self.period
             if done > deadline:
                 self._overruns += 1
+            elif collector is not None:
+                collector.collect_if_due()
 
 
 def _ask_realtime() -> str:
@@ -164,3 +187,39 @@ def _ask_realtime() -> str:
             f"or an rtprio limit of at least {RT_PRIORITY})"
         )
     return f"SCHED_FIFO {RT_PRIORITY}"
+
+
+class _Collector:
+    """The cyclic garbage collector, run by the loop thread between ticks, not automatically."""
+
+    def __init__(self) -> None:
+        self._thresholds = gc.get_threshold()
+        self._last_full = time.monotonic()
+
+    @classmethod
+    def take_over(cls) -> _Collector | None:
+        """Turn automatic collection off; None if it already was (another loop owns it, or the
+        program chose so), and then this loop leaves the collector alone."""
+        if not gc.isenabled():
+            return None
+        gc.disable()
+        return cls()
+
+    def hand_back(self) -> None:
+        gc.enable()
+
+    def collect_if_due(self) -> None:
+        """Collect the oldest generation whose count passed its threshold, as the interpreter
+        would; the oldest one only every FULL_COLLECTION_S."""
+        young, middle, old = gc.get_count()
+        first, second, third = self._thresholds
+        if young < first:
+            return
+        generation = 0
+        if middle >= second:
+            generation = 1
+            now = time.monotonic()
+            if old >= third and now - self._last_full >= FULL_COLLECTION_S:
+                generation = 2
+                self._last_full = now
+        gc.collect(generation)

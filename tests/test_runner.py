@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import time
+import weakref
 
 import numpy as np
 import pytest
 
+from app import realtime
 from app.realtime import RT_PRIORITY, RealtimeLoop
 from app.runner import Runner, RunRefused
 from app.simulate import Injection, simulate
@@ -273,6 +276,40 @@ def test_a_loop_at_wall_clock_pace_runs_real_time_where_allowed_and_says_so():
         for loop in (real, fast):
             loop.stop()
             loop.runner.close()
+
+
+class Cycle:
+    """An object in a reference cycle: only the cyclic collector frees it."""
+
+    def __init__(self) -> None:
+        self.me = self
+
+
+def test_while_a_loop_runs_it_owns_the_garbage_collector_and_still_frees_cycles(monkeypatch):
+    monkeypatch.setattr(realtime, "FULL_COLLECTION_S", 0.2)  # not 30 s: a test cannot wait
+    assert gc.isenabled()
+    loop = RealtimeLoop(Runner(CFS))
+    loop.start()
+    time.sleep(0.1)
+    try:
+        # Automatic collection would run in this thread, holding the lock the loop needs.
+        assert not gc.isenabled()
+        freed = []
+        for _ in range(3000):  # a few thresholds' worth of cycles made by another thread
+            weakref.finalize(Cycle(), freed.append, 1)
+        # The program goes on allocating objects that stay; a cycle still being built during a
+        # collection went to an older generation and waits for that generation's turn.
+        kept: list[list] = []
+        end = time.monotonic() + 10.0
+        while len(freed) < 3000:
+            assert time.monotonic() < end, f"{len(freed)} of 3000 freed, counts {gc.get_count()}"
+            kept.extend([] for _ in range(1000))
+            time.sleep(0.005)
+        assert loop.timing().ticks > 20
+    finally:
+        loop.stop()
+        loop.runner.close()
+    assert gc.isenabled()
 
 
 def test_a_refused_real_time_priority_leaves_a_normal_loop_that_says_why(monkeypatch):
