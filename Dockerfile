@@ -3,8 +3,9 @@
 # The container listens on all its interfaces, so the console insists on explicit tokens; give
 # them in the environment (never in this file):
 #   docker build -t centrifuge-console .
-#   docker run -p 8000:8000 -v centrifuge-data:/data \
+#   docker run -p 8000:8000 -v centrifuge-data:/data --ulimit rtprio=10 \
 #     -e CENTRIFUGE_INSTRUCTOR_TOKEN=... -e CENTRIFUGE_OBSERVER_TOKEN=... centrifuge-console
+# (--ulimit rtprio=10 lets the non-root console run its 5 ms loop at real-time priority.)
 # Tokens: 16 to 256 characters from A-Z a-z 0-9 . _ ~ - (e.g. python3 -c "import secrets;
 # print(secrets.token_urlsafe(24))").
 FROM python:3.11-slim

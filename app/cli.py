@@ -167,6 +167,9 @@ def _serve(args: argparse.Namespace) -> int:
             access_log=False,
             log_level="info",
             timeout_graceful_shutdown=5,
+            # Deflate compresses every telemetry message once per client in the web server's
+            # thread: with 50 clients 0.72 -> 0.49 cores without it, for ~64 kB/s a client.
+            ws_per_message_deflate=False,
         )
     )
     # The console's own messages (uvicorn's loggers have their handlers and do not propagate).
