@@ -19,20 +19,9 @@ import httpx
 import numpy as np
 import pytest
 
+from tests.browser import ARTIFACTS, chromium
 from tests.service_harness import INSTRUCTOR, OBSERVER, ServerProcess, wait_for
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--enable-unsafe-swiftshader",
-]
-ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 WATCHDOG_S = 2.0
 TIMEOUT_MS = 15_000
 
@@ -94,17 +83,8 @@ def long_hold(api) -> str:
 
 @pytest.fixture(scope="module")
 def browser():
-    if not CHROMIUM.exists():
-        pytest.fail(
-            f"{CHROMIUM} is missing: the dashboard tests need Debian's Chromium "
-            "(sh tests/ensure-chromium.sh installs it)"
-        )
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+    with chromium() as b:
         yield b
-        b.close()
 
 
 class Tab:

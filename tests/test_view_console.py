@@ -13,8 +13,9 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
+from tests.browser import ARTIFACTS, chromium
 from tests.service_harness import OBSERVER, ServerProcess, wait_for
-from tests.test_view_proxy import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, middle, rendered
+from tests.test_view_proxy import middle, rendered
 
 
 @pytest.fixture(scope="module")
@@ -31,15 +32,11 @@ def screenshot(page, name: str) -> np.ndarray:
     return iio.imread(path).astype(float)[..., :3]
 
 
-@pytest.mark.skipif(not CHROMIUM.exists(), reason=f"no Chromium at {CHROMIUM}")
 def test_the_view_follows_a_live_run_through_the_console_port(console):
-    from playwright.sync_api import sync_playwright
-
     api = console.client("instructor")
     assert api.post("/api/run", json={"profile_id": "ror-7g", "trainee": "view"}).status_code == 202
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
+    try:
+        with chromium() as browser:
             page = browser.new_page(viewport={"width": 1000, "height": 700})
             refused = page.goto(f"{console.base}/view/")
             assert refused is not None and refused.status == 401
@@ -54,9 +51,8 @@ def test_the_view_follows_a_live_run_through_the_console_port(console):
                 first = screenshot(page, "view_console_live.png")
             time.sleep(1.0)
             second = screenshot(page, "view_console_live_1s_later.png")
-        finally:
-            browser.close()
-            api.post("/api/run/abort", json={"reason": "test over"})
+    finally:
+        api.post("/api/run/abort", json={"reason": "test over"})
     assert rendered(first), (
         "the machine is not in the picture (test-artifacts/view_console_live.png)"
     )

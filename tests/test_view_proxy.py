@@ -9,7 +9,6 @@ from __future__ import annotations
 import asyncio
 import threading
 import time
-from pathlib import Path
 
 import httpx
 import msgspec
@@ -24,11 +23,10 @@ from fastapi import FastAPI
 from app.scene import SceneView
 from app.view_proxy import VIEW_COOKIE, mount_view
 from core.machine import load_machine
+from tests.browser import ARTIFACTS, chromium
 
 TOKENS = {"instructor-token": "instructor", "observer-token": "observer"}
 SUBPROTOCOL = f"viser-v{viser.__version__}"
-CHROMIUM = Path("/usr/bin/chromium")
-ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 
 
 class Console:
@@ -277,48 +275,29 @@ def test_websocket_to_a_view_that_is_not_running_is_closed_try_again_later(conso
 # A real browser.
 
 
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    # WebGL without a GPU: SwiftShader, which Chromium only falls back to on its own for now.
-    "--enable-unsafe-swiftshader",
-]
-
-
-@pytest.mark.skipif(not CHROMIUM.exists(), reason=f"no Chromium at {CHROMIUM}")
 def test_headless_chromium_renders_the_view_through_the_proxy(console):
     import imageio.v3 as iio
-    from playwright.sync_api import sync_playwright
 
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_page(viewport={"width": 1000, "height": 700})
-            refused = page.goto(f"{console.http}/view/")
-            assert refused is not None and refused.status == 401
-            reply = page.goto(f"{console.http}/view/?token=observer-token")
-            assert reply is not None and reply.status == 200
-            page.wait_for_selector("canvas", timeout=20_000)
-            # The client's WebSocket went through the proxy: viser sees one camera.
-            wait_for(lambda: len(console.view.server.get_clients()) == 1, timeout=20.0)
-            ARTIFACTS.mkdir(exist_ok=True)
-            shot = ARTIFACTS / "view_cfs.png"
-            image = None
-            end = time.monotonic() + 30.0
-            while time.monotonic() < end:
-                # Software WebGL takes seconds for the first frames, which fade in.
-                page.screenshot(path=str(shot))
-                image = iio.imread(shot).astype(float)[..., :3]
-                if rendered(image):
-                    break
-                time.sleep(0.25)
-        finally:
-            browser.close()
+    with chromium() as browser:
+        page = browser.new_page(viewport={"width": 1000, "height": 700})
+        refused = page.goto(f"{console.http}/view/")
+        assert refused is not None and refused.status == 401
+        reply = page.goto(f"{console.http}/view/?token=observer-token")
+        assert reply is not None and reply.status == 200
+        page.wait_for_selector("canvas", timeout=20_000)
+        # The client's WebSocket went through the proxy: viser sees one camera.
+        wait_for(lambda: len(console.view.server.get_clients()) == 1, timeout=20.0)
+        ARTIFACTS.mkdir(exist_ok=True)
+        shot = ARTIFACTS / "view_cfs.png"
+        image = None
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end:
+            # Software WebGL takes seconds for the first frames, which fade in.
+            page.screenshot(path=str(shot))
+            image = iio.imread(shot).astype(float)[..., :3]
+            if rendered(image):
+                break
+            time.sleep(0.25)
     assert image is not None
     assert middle(image).std() > 5.0, f"the 3D canvas is blank: {shot}"
     assert ring_pixels(image) > 50, f"no orange roll ring in {shot}"
