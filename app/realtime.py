@@ -143,17 +143,15 @@ class RealtimeLoop:
             if self.period >= self.runner.dt
             else "normal (faster than real time: a simulation)"
         )
-        if "refused" in self._scheduling:
-            log.warning("the real-time loop runs as a %s", self._scheduling)
-        clock = time.perf_counter
         collector = _Collector.take_over()
         try:
-            self._tick_until_stopped(clock, collector)
+            self._tick_until_stopped(collector)
         finally:
             if collector is not None:
                 collector.hand_back()
 
-    def _tick_until_stopped(self, clock, collector: _Collector | None) -> None:
+    def _tick_until_stopped(self, collector: _Collector | None) -> None:
+        clock = time.perf_counter
         deadline = clock() + self.period
         while not self._stop.is_set():
             remaining = deadline - clock()
@@ -182,10 +180,12 @@ def _ask_realtime() -> str:
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
     except OSError as exc:
-        return (
+        scheduling = (
             f"normal (SCHED_FIFO {RT_PRIORITY} refused: {exc.strerror}; needs root, CAP_SYS_NICE "
             f"or an rtprio limit of at least {RT_PRIORITY})"
         )
+        log.warning("the real-time loop runs as a %s", scheduling)
+        return scheduling
     return f"SCHED_FIFO {RT_PRIORITY}"
 
 
