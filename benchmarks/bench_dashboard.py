@@ -33,18 +33,10 @@ from bench_telemetry import TOKEN, cpu_seconds, start_server
 from playwright.sync_api import sync_playwright
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # the tests' browser set-up, so both launch the same Chromium
+from tests.browser import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
+
 STATIC = REPO / "static"
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--enable-unsafe-swiftshader",
-]
 RAF_COUNTER = """
 window.__benchFrames = 0;
 (function tick() { window.__benchFrames++; requestAnimationFrame(tick); })();
@@ -120,7 +112,7 @@ def run(minutes: float, sample_s: float, view: bool) -> None:
         profile_id = api.post("/api/profiles", json=profile).raise_for_status().json()["id"]
         try:
             with sync_playwright() as p:
-                browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+                browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
                 context = browser.new_context(viewport={"width": 1920, "height": 1080})
                 show = "yes" if view else "no"
                 context.add_init_script(

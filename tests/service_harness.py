@@ -24,6 +24,17 @@ REPO = Path(__file__).resolve().parents[1]
 INSTRUCTOR = "instructor-TOKEN-0123456789abcdef"
 OBSERVER = "observer-TOKEN-0123456789abcdef"
 TOKENS = {"instructor": INSTRUCTOR, "observer": OBSERVER}
+# Up and down and up at 6 G/s: each segment is within the machine's bounds, the whole is not
+# (the arm's jerk and the roll axis' acceleration at the turns).
+SAW_TOOTH = {
+    "name": "Saw tooth",
+    "baseline_g": 1.4,
+    "segments": [
+        {"type": "ramp", "to_g": 9.0, "rate_g_s": 6.0},
+        {"type": "ramp", "to_g": 1.4, "rate_g_s": 6.0},
+        {"type": "ramp", "to_g": 9.0, "rate_g_s": 6.0},
+    ],
+}
 _LISTENING = re.compile(r"at http://[^/]+:(\d+)/")
 
 

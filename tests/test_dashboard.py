@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from tests.browser import ARTIFACTS, chromium
-from tests.service_harness import INSTRUCTOR, OBSERVER, ServerProcess, wait_for
+from tests.service_harness import INSTRUCTOR, OBSERVER, SAW_TOOTH, ServerProcess, wait_for
 
 WATCHDOG_S = 2.0
 TIMEOUT_MS = 15_000
@@ -32,15 +32,6 @@ LONG_HOLD = {
     "segments": [
         {"type": "ramp", "to_g": 3.0, "rate_g_s": 1.0},
         {"type": "hold", "duration_s": 600.0},
-    ],
-}
-SAW_TOOTH = {
-    "name": "Saw tooth",
-    "baseline_g": 1.4,
-    "segments": [
-        {"type": "ramp", "to_g": 9.0, "rate_g_s": 6.0},
-        {"type": "ramp", "to_g": 1.4, "rate_g_s": 6.0},
-        {"type": "ramp", "to_g": 9.0, "rate_g_s": 6.0},
     ],
 }
 

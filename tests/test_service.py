@@ -26,6 +26,7 @@ from core.trajectory import csv_columns
 from tests.service_harness import (
     INSTRUCTOR,
     OBSERVER,
+    SAW_TOOTH,
     ServerProcess,
     assert_row_is_frame,
     run_frames,
@@ -44,17 +45,6 @@ VALID = {
     "segments": [
         {"type": "ramp", "to_g": 4.0, "rate_g_s": 1.0},
         {"type": "hold", "duration_s": 5.0},
-    ],
-}
-# Up and down and up at 6 G/s: each segment is within the machine's bounds, the whole is not
-# (the arm's jerk and the roll axis' acceleration at the turns).
-INFEASIBLE = {
-    "name": "Saw tooth",
-    "baseline_g": 1.4,
-    "segments": [
-        {"type": "ramp", "to_g": 9.0, "rate_g_s": 6.0},
-        {"type": "ramp", "to_g": 1.4, "rate_g_s": 6.0},
-        {"type": "ramp", "to_g": 9.0, "rate_g_s": 6.0},
     ],
 }
 
@@ -389,7 +379,7 @@ def test_plan_gives_the_report_and_a_decimated_preview(api):
     felt = np.linalg.norm([preview["gx"], preview["gy"], preview["gz"]], axis=0)
     assert np.allclose(g, felt, atol=1e-12)
 
-    infeasible = api.post("/api/profiles", json=INFEASIBLE).json()["id"]
+    infeasible = api.post("/api/profiles", json=SAW_TOOTH).json()["id"]
     report = api.post(f"/api/profiles/{infeasible}/plan").json()["report"]
     assert not report["feasible"] and report["violations"]
     refused = start(api, infeasible)

@@ -4,8 +4,6 @@ or with its database made read-only in the middle of a run."""
 from __future__ import annotations
 
 import contextlib
-import os
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -15,6 +13,7 @@ from app.config import ServiceConfig
 from app.service import create_app
 from core.machine import load_machine
 from tests.service_harness import INSTRUCTOR, OBSERVER, ServerThread, wait_for, wait_record
+from tests.unwritable import immutable
 
 CAP_BYTES = 256 * 1024
 
@@ -99,24 +98,6 @@ def test_a_full_disk_raises_an_alarm_and_the_run_still_aborts(console):
         assert lost > 0 and record["summary"]["frames"] > 0
         left = [f"run {run_id}: {lost} telemetry frame(s) were not stored"]
         wait_for(lambda: api.get("/api/run").json()["alarms"] == left, 5.0, "the final alarm")
-
-
-@contextlib.contextmanager
-def immutable(*paths: Path):
-    """Files no one may write, root included (who ignores modes): chattr +i, undone on leaving."""
-    if os.geteuid() != 0:
-        pytest.skip("chattr +i needs root; the store's own tests cover unwritable modes")
-    done: list[Path] = []
-    try:
-        for path in paths:
-            result = subprocess.run(["chattr", "+i", str(path)], capture_output=True, text=True)
-            if result.returncode != 0:
-                pytest.skip(f"cannot make {path} immutable: {result.stderr.strip()}")
-            done.append(path)
-        yield
-    finally:
-        for path in done:
-            subprocess.run(["chattr", "-i", str(path)], check=True)
 
 
 def test_a_database_gone_read_only_mid_run_raises_alarms_and_the_run_still_aborts(tmp_path):

@@ -35,6 +35,7 @@ from core.errors import InvalidInput
 from core.library import builtin_ids
 from core.machine import load_machine
 from core.trajectory import PHASES, read_csv
+from tests.unwritable import read_only
 
 CFS = load_machine("cfs")
 SDT = load_machine("sdt")
@@ -632,27 +633,6 @@ def test_full_disk_is_reported_and_recording_resumes_when_space_returns(tmp_path
     assert_series_is_frames(tail, frames[3000:3400])
     store.finish_run(run_id, "completed")
     store.close()
-
-
-@contextlib.contextmanager
-def read_only(path: Path):
-    """Make a file or folder unwritable, also for root (who ignores modes): chattr +i."""
-    if os.geteuid() == 0:
-        done = subprocess.run(["chattr", "+i", str(path)], capture_output=True)
-        if done.returncode != 0:
-            pytest.skip(f"cannot make {path} read-only as root: {done.stderr.decode().strip()}")
-        undo = ["chattr", "-i", str(path)]
-    else:
-        mode = path.stat().st_mode
-        path.chmod(0o555 if path.is_dir() else 0o444)
-        undo = None
-    try:
-        yield
-    finally:
-        if undo:
-            subprocess.run(undo, check=True)
-        else:
-            path.chmod(mode)
 
 
 @pytest.mark.parametrize("what", ["file", "folder"])

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import time
 
-import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from tests.browser import ARTIFACTS, chromium
+from tests.browser import chromium
 from tests.service_harness import OBSERVER, ServerProcess, wait_for
-from tests.test_view_proxy import middle, rendered
+from tests.test_view_proxy import middle, open_view, rendered, screenshot, screenshot_rendered
 
 
 @pytest.fixture(scope="module")
@@ -25,30 +24,14 @@ def console(tmp_path_factory):
     server.stop()
 
 
-def screenshot(page, name: str) -> np.ndarray:
-    ARTIFACTS.mkdir(exist_ok=True)
-    path = ARTIFACTS / name
-    page.screenshot(path=str(path))
-    return iio.imread(path).astype(float)[..., :3]
-
-
 def test_the_view_follows_a_live_run_through_the_console_port(console):
     api = console.client("instructor")
     assert api.post("/api/run", json={"profile_id": "ror-7g", "trainee": "view"}).status_code == 202
     try:
         with chromium() as browser:
-            page = browser.new_page(viewport={"width": 1000, "height": 700})
-            refused = page.goto(f"{console.base}/view/")
-            assert refused is not None and refused.status == 401
-            reply = page.goto(f"{console.base}/view/?token={OBSERVER}")
-            assert reply is not None and reply.status == 200
-            page.wait_for_selector("canvas", timeout=20_000)
+            page = open_view(browser, console.base, OBSERVER)
             wait_for(lambda: api.get("/api/run").json()["phase"] == "profile", 60.0, "the profile")
-            first = screenshot(page, "view_console_live.png")
-            end = time.monotonic() + 30.0
-            while not rendered(first) and time.monotonic() < end:
-                time.sleep(0.25)
-                first = screenshot(page, "view_console_live.png")
+            first = screenshot_rendered(page, "view_console_live.png")
             time.sleep(1.0)
             second = screenshot(page, "view_console_live_1s_later.png")
     finally:

@@ -275,30 +275,45 @@ def test_websocket_to_a_view_that_is_not_running_is_closed_try_again_later(conso
 # A real browser.
 
 
-def test_headless_chromium_renders_the_view_through_the_proxy(console):
+def open_view(browser, base: str, token: str):
+    """A page on the 3D view at `base`: refused without the token (401), then loaded with it."""
+    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    refused = page.goto(f"{base}/view/")
+    assert refused is not None and refused.status == 401
+    reply = page.goto(f"{base}/view/?token={token}")
+    assert reply is not None and reply.status == 200
+    page.wait_for_selector("canvas", timeout=20_000)
+    return page
+
+
+def screenshot(page, name: str) -> np.ndarray:
+    """The page saved as test-artifacts/`name`, as RGB."""
     import imageio.v3 as iio
 
+    ARTIFACTS.mkdir(exist_ok=True)
+    path = ARTIFACTS / name
+    page.screenshot(path=str(path))
+    return iio.imread(path).astype(float)[..., :3]
+
+
+def screenshot_rendered(page, name: str, timeout_s: float = 30.0) -> np.ndarray:
+    """Screenshots until the machine is in the picture or the time is up; the last one.
+    Software WebGL takes seconds for the first frames, which fade in."""
+    image = screenshot(page, name)
+    end = time.monotonic() + timeout_s
+    while not rendered(image) and time.monotonic() < end:
+        time.sleep(0.25)
+        image = screenshot(page, name)
+    return image
+
+
+def test_headless_chromium_renders_the_view_through_the_proxy(console):
     with chromium() as browser:
-        page = browser.new_page(viewport={"width": 1000, "height": 700})
-        refused = page.goto(f"{console.http}/view/")
-        assert refused is not None and refused.status == 401
-        reply = page.goto(f"{console.http}/view/?token=observer-token")
-        assert reply is not None and reply.status == 200
-        page.wait_for_selector("canvas", timeout=20_000)
+        page = open_view(browser, console.http, "observer-token")
         # The client's WebSocket went through the proxy: viser sees one camera.
         wait_for(lambda: len(console.view.server.get_clients()) == 1, timeout=20.0)
-        ARTIFACTS.mkdir(exist_ok=True)
-        shot = ARTIFACTS / "view_cfs.png"
-        image = None
-        end = time.monotonic() + 30.0
-        while time.monotonic() < end:
-            # Software WebGL takes seconds for the first frames, which fade in.
-            page.screenshot(path=str(shot))
-            image = iio.imread(shot).astype(float)[..., :3]
-            if rendered(image):
-                break
-            time.sleep(0.25)
-    assert image is not None
+        image = screenshot_rendered(page, "view_cfs.png")
+    shot = ARTIFACTS / "view_cfs.png"
     assert middle(image).std() > 5.0, f"the 3D canvas is blank: {shot}"
     assert ring_pixels(image) > 50, f"no orange roll ring in {shot}"
 
