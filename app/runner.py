@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections import deque
-from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Literal
 
+from app.fanout import FrameSource
 from app.telemetry import Frame, RunState
 from core import kinematics as kin
 from core.arm import Tracker
@@ -68,6 +69,8 @@ class RunEvent:
     by: str = ""
     reason: str = ""
     outcome: Outcome | None = None
+    wall: float = field(default_factory=time.time)
+    """Unix time at which the loop made the event, s."""
 
 
 @dataclass(frozen=True)
@@ -76,30 +79,6 @@ class RunInfo:
     trainee: str
     profile: str
     started_by: str
-
-
-class Subscription:
-    """A bounded queue of frames for one consumer; the oldest go when it falls behind.
-
-    The loop appends without blocking (a deque with maxlen); `drain` takes what is there and how
-    many frames were lost since the last drain.
-    """
-
-    def __init__(self, maxlen: int) -> None:
-        self._frames: deque[Frame] = deque(maxlen=maxlen)
-        self._dropped = 0
-
-    def put(self, frame: Frame) -> None:
-        if len(self._frames) == self._frames.maxlen:
-            self._dropped += 1
-        self._frames.append(frame)
-
-    def drain(self) -> tuple[list[Frame], int]:
-        frames = []
-        while self._frames:
-            frames.append(self._frames.popleft())
-        dropped, self._dropped = self._dropped, 0
-        return frames, dropped
 
 
 @dataclass
@@ -139,9 +118,10 @@ class _Run:
     alarms: list[str] = field(default_factory=list)
 
 
-class Runner:
-    """The run state machine over one set of simulated drives. Not thread-safe except for the
-    command methods, `latest`, `status` and the subscriptions: `step` belongs to one thread."""
+class Runner(FrameSource):
+    """The run state machine over one set of simulated drives, publishing a frame every tick.
+    Not thread-safe except for the command methods, `latest` and the consumers' connections:
+    `step` belongs to one thread."""
 
     def __init__(
         self,
@@ -150,6 +130,7 @@ class Runner:
         settings: PlannerSettings = DEFAULT_SETTINGS,
         replan_inline: bool = False,
     ) -> None:
+        super().__init__()
         self.machine = machine
         self.settings = settings
         self.dt = machine.interpolation_period_s
@@ -177,11 +158,6 @@ class Runner:
         """Why the runner's own logic failed; once set, every tick is a fail-safe tick."""
         self._replan_inline = replan_inline
         self._executor = None if replan_inline else ThreadPoolExecutor(1, "replan")
-        self._subscriptions: list[Subscription] = []
-        self._sinks: list[Callable[[Frame], None]] = []
-        self._listeners: list[Callable[[RunEvent], None]] = []
-        self.latest: Frame | None = None
-        """The newest frame (an attribute read: safe from any thread)."""
 
     # Observation and wiring.
 
@@ -197,25 +173,6 @@ class Runner:
     def position(self) -> tuple[float, ...]:
         """The drives' actual joint positions, rad: where a new plan must start."""
         return tuple(self.drives.status().q)
-
-    def subscribe(self, maxlen: int = 2000) -> Subscription:
-        sub = Subscription(maxlen)
-        self._subscriptions = [*self._subscriptions, sub]
-        return sub
-
-    def unsubscribe(self, sub: Subscription) -> None:
-        self._subscriptions = [s for s in self._subscriptions if s is not sub]
-
-    def add_sink(self, sink: Callable[[Frame], None]) -> None:
-        """A callable given every frame in the loop thread: it must not block (e.g. a recorder)."""
-        self._sinks = [*self._sinks, sink]
-
-    def remove_sink(self, sink: Callable[[Frame], None]) -> None:
-        self._sinks = [s for s in self._sinks if s is not sink]
-
-    def on_event(self, listener: Callable[[RunEvent], None]) -> None:
-        """A callable told of every run event, in the loop thread: it must not block."""
-        self._listeners = [*self._listeners, listener]
 
     def set_alarm(self, key: str, text: str | None) -> None:
         """An alarm from outside the loop (storage, watchdog), in every frame until cleared."""
@@ -343,12 +300,8 @@ class Runner:
             self._mode = "idle"
             run, self._run = self._run, None
             if run is not None:
-                self._listeners_safely(
-                    RunEvent("faulted", self._t, run.info.run_id, "runner", self._failed)
-                )
-                self._listeners_safely(
-                    RunEvent("ended", self._t, run.info.run_id, outcome="faulted")
-                )
+                self._tell(RunEvent("faulted", self._t, run.info.run_id, "runner", self._failed))
+                self._tell(RunEvent("ended", self._t, run.info.run_id, outcome="faulted"))
         return self._failsafe()
 
     def _failsafe(self) -> Frame:
@@ -373,20 +326,12 @@ class Runner:
             w=(felt.wx, felt.wy, felt.wz),
             coupling=(felt.cx, felt.cy, felt.cz),
             alarms=(str(self._failed), *(str(f) for f in status.faults)),
+            wall=time.time(),
         )
         self._seq += 1
         self._t += self.dt
-        self.latest = frame
-        for sub in self._subscriptions:
-            sub.put(frame)
+        self._publish(frame)
         return frame
-
-    def _listeners_safely(self, event: RunEvent) -> None:
-        for listener in self._listeners:
-            try:
-                listener(event)
-            except Exception:  # a listener's bug must not stop the loop
-                continue
 
     def _step(self) -> Frame:
         with self._lock:
@@ -423,16 +368,10 @@ class Runner:
             w=(felt.wx, felt.wy, felt.wz),
             coupling=(felt.cx, felt.cy, felt.cz),
             alarms=alarms,
+            wall=time.time(),
         )
         self._seq += 1
-        self.latest = frame
-        for sub in self._subscriptions:
-            sub.put(frame)
-        for sink in self._sinks:
-            try:
-                sink(frame)
-            except Exception:  # a sink's bug (a recorder) must not stop the loop
-                continue
+        self._publish(frame)
         self._finish_if_done(status)
         return frame
 
@@ -722,4 +661,4 @@ class Runner:
             reason=reason,
             outcome=outcome,
         )
-        self._listeners_safely(event)
+        self._tell(event)

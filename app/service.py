@@ -48,7 +48,7 @@ token may read, watch, abort and E-stop (403 otherwise). No token: 401, except `
 `hello` message `{{"type": "hello", "seq": 0, "protocol": 1, "role", "machine", "state", "run",
 "period_s", "time_scale", "batch_interval_s", "queue_frames"}}`, then every 20 ms
 `{{"type": "frames", "seq", "dropped", "sent_at", "events", "frames"}}` with every 5 ms frame
-since the previous message (the `Frame` schema plus `wall`, the Unix time the loop made it; at
+since the previous message (the `Frame` schema, whose `wall` is the Unix time the loop made it; at
 most 500 frames a message, so a client catching up gets several at once).
 `dropped` counts frames this client lost by reading too slowly (frame `seq` numbers skip exactly
 that many). Send `{{"type": "heartbeat", "console_id"}}` (instructor) to keep a watched run alive.

@@ -51,6 +51,8 @@ class Frame:
     coupling: tuple[float, float, float]
     """Cross-coupled angular acceleration, rad/s^2."""
     alarms: tuple[str, ...] = ()
+    wall: float = 0.0
+    """Unix time at which the loop made the frame, s: how late a consumer sees it."""
 
     def to_wire(self) -> dict:
         """The frame as a JSON-ready dict (field names as above)."""
@@ -72,6 +74,7 @@ class Frame:
             "w": self.w,
             "coupling": self.coupling,
             "alarms": self.alarms,
+            "wall": self.wall,
         }
 
 

@@ -10,7 +10,7 @@ Server -> client, JSON text messages, `seq` counting messages on this connection
   "run": <ActiveRun> | null, "period_s", "time_scale", "batch_interval_s", "queue_frames"}`
 - then every `batch_interval_s` (20 ms) while there is something to say:
   `{"type": "frames", "seq", "dropped", "sent_at", "events": [...], "frames": [...]}` where
-  `frames` are the 5 ms frames since the last message (`Frame.to_wire()` plus `wall`, the Unix
+  `frames` are the 5 ms frames since the last message (`Frame.to_wire()`, `wall` the Unix
   time at which the loop made it; at most 500 a message, so a backlog comes in several),
   `dropped` how many frames this client lost since the last message because it read too slowly
   (they were the oldest; the frame `seq` numbers skip exactly that many), `events` the run events
@@ -23,7 +23,7 @@ console started from being aborted by the watchdog.
 
 Each client has its own bounded queue (a runner `Subscription`) and its own sending task: a client
 that reads slowly fills only its own queue, loses its own oldest frames, and never delays the loop
-or another client. The loop thread only appends to the queues and stamps wall times (O(1)). A
+or another client. The producer of the frames only appends to the queues (O(1)). A
 browser reads its socket even while the page is busy, so its lag shows in `wall`/`sent_at`, not
 in `dropped`: the page should skip frames that are too old to draw.
 """
@@ -43,7 +43,8 @@ from starlette.websockets import WebSocketDisconnect
 
 from app.auth import Role, chosen_subprotocol, websocket_token
 from app.config import MAX_QUEUE_FRAMES
-from app.runner import RunEvent, Runner, Subscription
+from app.fanout import FrameSource, Subscription
+from app.runner import RunEvent
 from app.safety import CONSOLE_ID_PATTERN
 from app.telemetry import Frame
 
@@ -70,31 +71,21 @@ class Heartbeat(BaseModel):
 
 
 class TelemetryHub:
-    """What all telemetry clients share: each frame's wall time and JSON text (made once, for
-    every client), and the recent run events."""
+    """What all telemetry clients share: each frame's JSON text (made once, for every client) and
+    the recent run events."""
 
-    def __init__(self, runner: Runner) -> None:
-        # Parallel lists of plain numbers and strings: nothing in them for the garbage collector
-        # to traverse (a tuple per slot would be 32k more objects in every full collection).
-        self._wall_seq = [-1] * RING
-        self._walls = [0.0] * RING
+    def __init__(self, runner: FrameSource) -> None:
         self._text_seq = [-1] * RING
         self._texts = [""] * RING
         self._events: tuple[tuple[int, str], ...] = ()
         self.events_seen = 0
         """Run events so far (a client remembers this to ask for the newer ones)."""
-        runner.add_sink(self._stamp)
         runner.on_event(self._on_event)
 
-    # Loop thread: list item assignment and a tuple rebind, nothing that waits.
-
-    def _stamp(self, frame: Frame) -> None:
-        slot = frame.seq % RING
-        self._walls[slot] = time.time()
-        self._wall_seq[slot] = frame.seq
+    # Producer's thread: a tuple rebind, nothing that waits.
 
     def _on_event(self, event: RunEvent) -> None:
-        text = json.dumps({**asdict(event), "wall": time.time()}, separators=(",", ":"))
+        text = json.dumps(asdict(event), separators=(",", ":"))
         n = self.events_seen + 1
         self._events = (*self._events[-(EVENTS_KEPT - 1) :], (n, text))
         self.events_seen = n
@@ -102,16 +93,11 @@ class TelemetryHub:
     # Event-loop thread.
 
     def encode(self, frame: Frame) -> str:
-        """The frame's JSON text with its wall time."""
+        """The frame's JSON text, made once for every client."""
         slot = frame.seq % RING
         if self._text_seq[slot] == frame.seq:
             return self._texts[slot]
-        # The runner feeds its queues before its sinks: a frame drained at once may not be
-        # stamped yet, and it was made just now. (The wall time is written before its seq.)
-        wall = self._walls[slot] if self._wall_seq[slot] == frame.seq else time.time()
-        wire = frame.to_wire()
-        wire["wall"] = wall
-        text = json.dumps(wire, separators=(",", ":"))
+        text = json.dumps(frame.to_wire(), separators=(",", ":"))
         self._texts[slot], self._text_seq[slot] = text, frame.seq
         return text
 
