@@ -1,5 +1,5 @@
-"""The running console: store, runner and its real-time loop, recording, safety inputs, telemetry
-hub and 3D view, with the one transaction that starts a run.
+"""The running console: store, the motion process (runner and real-time loop), recording, safety
+inputs, telemetry hub and 3D view, with the one transaction that starts a run.
 
 Starting a run: under one lock, check the machine may start (idle, loop running, G-stop held),
 plan from where the machine is, create the run record and its recorder, hand the plan to the
@@ -19,9 +19,9 @@ from pydantic import BaseModel, ConfigDict
 
 from app.catalog import Catalog
 from app.config import ServiceConfig
-from app.realtime import RealtimeLoop
+from app.motion import MotionProcess, MotionUnavailable
 from app.recording import ALARM_KEY, Recording
-from app.runner import RunEvent, Runner, RunRefused
+from app.runner import RunEvent, RunRefused
 from app.safety import GStop, Watchdog
 from app.scene import SceneView
 from app.store import Store, StoreError
@@ -85,8 +85,9 @@ class Console:
         self.config = config
         self.machine = config.machine
         self.store = Store(config.db_path, max_size_bytes=config.db_max_bytes)
-        self.runner = Runner(self.machine)
-        self.loop = RealtimeLoop(self.runner, time_scale=config.time_scale)
+        self.loop = MotionProcess(self.machine, time_scale=config.time_scale)
+        """The real-time loop and its runner, in a process of their own (`app.motion`)."""
+        self.runner = self.loop.runner
         self.recording = Recording(self.store, self.runner)
         self.gstop = GStop(self.runner)
         self.watchdog = Watchdog(self.runner, timeout_s=config.watchdog_s)
@@ -111,7 +112,11 @@ class Console:
     def close(self) -> None:
         """Abort an active run and give it `shutdown_grace_s` to come to rest; then stop. A run
         still going is recorded as interrupted."""
-        if self.runner.abort("the console is shutting down", by="console"):
+        try:
+            aborting = self.runner.abort("the console is shutting down", by="console")
+        except MotionUnavailable:
+            aborting = False  # the motion process is gone: nothing is left to stop
+        if aborting:
             end = time.monotonic() + self.config.shutdown_grace_s
             while self.runner.state == "running" and time.monotonic() < end:
                 time.sleep(0.02)
@@ -120,7 +125,6 @@ class Console:
         if self.view is not None:
             self.view.stop()
         self.recording.close()
-        self.runner.close()
         self.store.close()
 
     # Runs.

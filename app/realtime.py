@@ -51,10 +51,15 @@ RT_PRIORITY = 10
 """SCHED_FIFO priority of the loop thread: above every normal thread, below the kernel's interrupt
 threads (50), which must still preempt it."""
 
+HELPER_PRIORITY = 5
+"""SCHED_FIFO priority of the other threads of the loop's process (`app.motion`). A normal thread
+that holds the interpreter lock can be descheduled for a time slice (3-4 ms, measured) while the
+loop waits for the lock; at real-time priority nothing but the loop preempts it."""
+
 FULL_COLLECTION_S = 30.0
-"""Wall time between the loop's full collections (about 5 ms each with the service's start-up
-objects frozen, `gc.freeze()`); younger generations are collected as often as the interpreter
-would."""
+"""Wall time between the loop's full collections (well under a millisecond in the motion process,
+whose start-up objects are frozen, `gc.freeze()`); younger generations are collected as often as
+the interpreter would."""
 
 WINDOW = 12_000
 """Ticks kept for the statistics: one minute at 200 Hz."""
@@ -122,24 +127,27 @@ class RealtimeLoop:
         late = self._lateness[:n] * 1e3
         compute = self._compute[:n] * 1e3
 
-        def pct(values: np.ndarray, q: float) -> float:
-            return float(np.percentile(values, q)) if len(values) else 0.0
+        def p50_p99_max(values: np.ndarray) -> list[float]:
+            # One sort for all three: this runs for every status poll, beside the loop.
+            return [float(v) for v in np.percentile(values, [50, 99, 100])] if n else [0.0] * 3
 
+        late_p50, late_p99, late_max = p50_p99_max(late)
+        compute_p50, compute_p99, compute_max = p50_p99_max(compute)
         return LoopTiming(
             ticks=self._ticks,
-            lateness_p50_ms=pct(late, 50),
-            lateness_p99_ms=pct(late, 99),
-            lateness_max_ms=float(late.max()) if n else 0.0,
-            compute_p50_ms=pct(compute, 50),
-            compute_p99_ms=pct(compute, 99),
-            compute_max_ms=float(compute.max()) if n else 0.0,
+            lateness_p50_ms=late_p50,
+            lateness_p99_ms=late_p99,
+            lateness_max_ms=late_max,
+            compute_p50_ms=compute_p50,
+            compute_p99_ms=compute_p99,
+            compute_max_ms=compute_max,
             overruns=self._overruns,
             scheduling=self._scheduling,
         )
 
     def _run(self) -> None:
         self._scheduling = (
-            _ask_realtime()
+            ask_realtime(RT_PRIORITY, who="the real-time loop")
             if self.period >= self.runner.dt
             else "normal (faster than real time: a simulation)"
         )
@@ -173,20 +181,21 @@ class RealtimeLoop:
                 collector.collect_if_due()
 
 
-def _ask_realtime() -> str:
-    """Make the calling thread SCHED_FIFO at RT_PRIORITY if the system allows it; say what it is."""
+def ask_realtime(priority: int, *, who: str) -> str:
+    """Make the calling thread SCHED_FIFO at `priority` if the system allows it (threads it starts
+    then inherit it); say what it is, and log a refusal as what `who` runs as."""
     if not hasattr(os, "sched_setscheduler"):
         return "normal (this system has no SCHED_FIFO)"
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except OSError as exc:
         scheduling = (
-            f"normal (SCHED_FIFO {RT_PRIORITY} refused: {exc.strerror}; needs root, CAP_SYS_NICE "
-            f"or an rtprio limit of at least {RT_PRIORITY})"
+            f"normal (SCHED_FIFO {priority} refused: {exc.strerror}; needs root, CAP_SYS_NICE "
+            f"or an rtprio limit of at least {priority})"
         )
-        log.warning("the real-time loop runs as a %s", scheduling)
+        log.warning("%s runs as a %s", who, scheduling)
         return scheduling
-    return f"SCHED_FIFO {RT_PRIORITY}"
+    return f"SCHED_FIFO {priority}"
 
 
 class _Collector:

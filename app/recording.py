@@ -20,7 +20,8 @@ import threading
 
 from pydantic import BaseModel, ConfigDict
 
-from app.runner import RunEvent, Runner
+from app.motion import RemoteRunner
+from app.runner import RunEvent
 from app.store import Outcome, Recorder, Store, StoreError
 from core.errors import InvalidInput
 
@@ -46,7 +47,7 @@ class RecordingStatus(BaseModel):
 class Recording:
     """Wires a runner to a store. `start()` the worker, `close()` at shut-down."""
 
-    def __init__(self, store: Store, runner: Runner) -> None:
+    def __init__(self, store: Store, runner: RemoteRunner) -> None:
         self._store = store
         self._runner = runner
         self._recorders: dict[int, Recorder] = {}

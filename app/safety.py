@@ -8,7 +8,8 @@
   who could abort it is no longer connected. It checks on its own thread, so it fires however busy
   or stuck the web server is. A run started without a console id is not watched.
 
-Both only call `Runner.abort`, which is never refused; the abort reason ends up in the run record.
+Both only call the runner's `abort`, which is never refused; the abort reason ends up in the run
+record.
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ from collections.abc import Callable
 
 from pydantic import BaseModel, ConfigDict
 
-from app.runner import RunEvent, Runner
+from app.motion import RemoteRunner
+from app.runner import RunEvent
 from app.store import utc_now
 
 GSTOP_REASON = "pilot released the G-stop"
@@ -40,7 +42,7 @@ class GStopStatus(BaseModel):
 class GStop:
     """The pilot's G-stop (a dead man's grip): its state and the abort on release."""
 
-    def __init__(self, runner: Runner) -> None:
+    def __init__(self, runner: RemoteRunner) -> None:
         self._runner = runner
         self._lock = threading.Lock()
         self._status = GStopStatus(pressed=None, changed_at=None)
@@ -79,7 +81,7 @@ class Watchdog:
 
     def __init__(
         self,
-        runner: Runner,
+        runner: RemoteRunner,
         *,
         timeout_s: float,
         clock: Callable[[], float] = time.monotonic,

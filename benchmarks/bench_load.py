@@ -2,8 +2,8 @@
 clients polling GET /api/run, and a 3D-view client, during back-to-back runs for 5 minutes.
 
 Prints the real-time loop's lateness and overruns (the loop's own statistics over the last minute,
-sampled every 10 s), whether the normal clients saw any gap in the frame sequence, and the server's
-resident memory every 10 s (it should stay flat). Nothing is asserted.
+sampled every 10 s), whether the normal clients saw any gap in the frame sequence, and the resident
+memory of the server and its motion process every 10 s (it should stay flat). Nothing is asserted.
 
 Run: python benchmarks/bench_load.py [seconds] [clients] [stalled] [pollers]
 """
@@ -24,6 +24,7 @@ from bench_telemetry import (
     OBSERVER,
     TOKEN,
     cpu_seconds,
+    motion_pid,
     start_server,
     telemetry_client,
     view_client,
@@ -65,9 +66,10 @@ async def keep_flying(api: httpx.AsyncClient, until: float, runs: list[int]) -> 
 
 async def sampler(api: httpx.AsyncClient, pid: int, until: float, rows: list[tuple]) -> None:
     start = time.monotonic()
+    motion = motion_pid(pid)
     while time.monotonic() < until:
         loop = (await api.get("/api/health")).json()["loop"]
-        rows.append((time.monotonic() - start, loop, rss_mb(pid)))
+        rows.append((time.monotonic() - start, loop, rss_mb(pid), rss_mb(motion)))
         await asyncio.sleep(10.0)
 
 
@@ -80,7 +82,8 @@ async def load(port: int, pid: int, seconds: float, clients: int, stalled: int, 
     polls, runs = [0], [0]
     headers = {"Authorization": f"Bearer {TOKEN}"}
     async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", headers=headers) as api:
-        cpu_before, wall = cpu_seconds(pid), time.monotonic()
+        motion = motion_pid(pid)
+        cpu_before, motion_before, wall = cpu_seconds(pid), cpu_seconds(motion), time.monotonic()
         tasks = [
             *(telemetry_client(port, until, delays[i], gaps) for i in range(normal)),
             *(stalled_client(port, until) for _ in range(stalled)),
@@ -92,17 +95,19 @@ async def load(port: int, pid: int, seconds: float, clients: int, stalled: int, 
         await asyncio.gather(*tasks)
         wall = time.monotonic() - wall
         server_cpu = (cpu_seconds(pid) - cpu_before) / wall
+        motion_cpu = (cpu_seconds(motion) - motion_before) / wall
         final = (await api.get("/api/health")).json()["loop"]
         await api.post("/api/run/abort", json={"reason": "benchmark over"})
     print(
         f"{normal} reading + {stalled} stalled telemetry clients, {pollers} pollers (10 Hz), "
         f"a 3D-view client, {runs[0]} runs of ROR 9 G, {seconds:.0f} s"
     )
-    print("  t [s]   lateness p50/p99/max [ms]   overruns   server RSS [MB]")
-    for t, loop, rss in rows:
+    print("  t [s]   lateness p50/p99/max [ms]   overruns   RSS [MB] server  motion")
+    for t, loop, rss, motion_rss in rows:
         print(
             f"  {t:5.0f}   {loop['lateness_p50_ms']:.3f} / {loop['lateness_p99_ms']:.3f} / "
-            f"{loop['lateness_max_ms']:.3f}   {loop['overruns']:8d}   {rss:8.1f}"
+            f"{loop['lateness_max_ms']:.3f}   {loop['overruns']:8d}   "
+            f"{rss:14.1f}  {motion_rss:6.1f}"
         )
     all_delays = np.concatenate([np.asarray(d) for d in delays] + [np.zeros(0)]) * 1e3
     print(
@@ -113,7 +118,8 @@ async def load(port: int, pid: int, seconds: float, clients: int, stalled: int, 
     print(
         f"reading clients: {len(all_delays)} frames, gaps {sum(gaps)} frames; delay p50 "
         f"{np.percentile(all_delays, 50):.1f} ms, p99 {np.percentile(all_delays, 99):.1f} ms; "
-        f"polls {polls[0]}; server CPU {server_cpu:.2f} of {os.cpu_count()} cores"
+        f"polls {polls[0]}; CPU server {server_cpu:.2f}, motion process {motion_cpu:.2f} of "
+        f"{os.cpu_count()} cores"
     )
 
 

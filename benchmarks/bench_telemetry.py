@@ -27,6 +27,9 @@ import viser
 from websockets.asyncio.client import connect
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # the tests' way of finding a console's motion process
+from tests.service_harness import motion_pid  # noqa: E402
+
 TOKEN = "bench-instructor-token-0123456789"
 OBSERVER = "bench-observer-token-0123456789"
 
@@ -118,13 +121,16 @@ async def load(port: int, pid: int, seconds: float, clients: int) -> None:
         view = asyncio.create_task(view_client(port, until))
         await asyncio.sleep(1.0)
         before = (await api.get("/api/health")).json()["loop"]
+        motion = motion_pid(pid)
         cpu_before, mine_before, wall = cpu_seconds(pid), time.process_time(), time.monotonic()
+        motion_before = cpu_seconds(motion)
         reply = await api.post("/api/run", json={"profile_id": "ror-9g", "trainee": "bench"})
         reply.raise_for_status()
         messages = await asyncio.gather(*tasks)
         view_messages = await view
         wall = time.monotonic() - wall
         server_cpu = (cpu_seconds(pid) - cpu_before) / wall
+        motion_cpu = (cpu_seconds(motion) - motion_before) / wall
         client_cpu = (time.process_time() - mine_before) / wall
         health = (await api.get("/api/health")).json()
         await api.post("/api/run/abort", json={"reason": "benchmark over"})
@@ -148,7 +154,7 @@ async def load(port: int, pid: int, seconds: float, clients: int) -> None:
         )
     print(
         f"3D-view messages received: {view_messages}; CPU (cores busy) server {server_cpu:.2f}, "
-        f"these clients {client_cpu:.2f}, of {os.cpu_count()}"
+        f"its motion process {motion_cpu:.2f}, these clients {client_cpu:.2f}, of {os.cpu_count()}"
     )
 
 

@@ -78,6 +78,15 @@ class Endpoint:
         wait_for(lambda: self.state() == state, timeout, f"state {state}")
 
 
+def motion_pid(server_pid: int) -> int:
+    """The process id of a console's motion process (its only child; Linux /proc)."""
+    for task in Path(f"/proc/{server_pid}/task").iterdir():
+        children = (task / "children").read_text().split()
+        if children:
+            return int(children[0])
+    raise AssertionError(f"the console {server_pid} has no motion process")
+
+
 class ServerProcess(Endpoint):
     """A console in a subprocess, its output collected; by default `python -m app serve` on a
     free port with the test tokens in the environment."""

@@ -5,11 +5,19 @@ from __future__ import annotations
 
 import csv
 import io
+import os
+import signal
 import time
 from datetime import datetime
 
 from app.store import Store
-from tests.service_harness import ServerProcess, assert_row_is_frame, run_frames, wait_for
+from tests.service_harness import (
+    ServerProcess,
+    assert_row_is_frame,
+    motion_pid,
+    run_frames,
+    wait_for,
+)
 
 FLUSH_S = 0.5
 """The recorder stores what is queued this often (app.store)."""
@@ -24,6 +32,7 @@ def test_a_killed_server_restarted_marks_the_run_interrupted_with_its_telemetry(
         assert reply.status_code == 202, reply.text
     run_id = reply.json()["run"]["run_id"]
     wait_for(lambda: any(f["t"] >= 2.5 for f in telemetry.frames()), 20.0, "2.5 s of run")
+    orphan = motion_pid(first.proc.pid)
     first.kill()
     killed_at = time.time()
     wait_for(lambda: telemetry.closed is not None, 10.0, "the socket to drop")
@@ -57,3 +66,27 @@ def test_a_killed_server_restarted_marks_the_run_interrupted_with_its_telemetry(
         shut = store.get_run(last.json()["run"]["run_id"])
     assert (shut.outcome, shut.aborted_by) == ("aborted", "console")
     assert shut.abort_reason == "the console is shutting down"
+    # The killed console's motion process brought its arm to rest on its own, then ended.
+    wait_for(lambda: not os.path.exists(f"/proc/{orphan}"), 40.0, "the orphaned motion process")
+
+
+def test_a_console_whose_motion_process_dies_says_so_and_refuses_what_it_cannot_do(tmp_path):
+    server = ServerProcess(tmp_path / "console.db")
+    try:
+        os.kill(motion_pid(server.proc.pid), signal.SIGKILL)
+        with server.client() as api:
+            wait_for(lambda: api.get("/api/health").status_code == 503, 10.0, "health to fail")
+            health = api.get("/api/health").json()
+            start = api.post("/api/run", json={"profile_id": "ror-9g", "trainee": "Lt. Nobody"})
+            estop = api.post("/api/run/estop", json={})
+            runs = api.get("/api/runs").json()
+    finally:
+        server.stop()
+    assert (health["ok"], health["state"]) == (False, "fault")
+    assert health["loop"]["scheduling"].startswith("not running: the motion process ended")
+    assert start.status_code == 503, start.text
+    assert "restart the console" in start.json()["detail"]
+    assert estop.status_code == 503 and "the motion process" in estop.json()["detail"]
+    assert runs == []  # no run record for a start that could not happen
+    assert "the motion process ended (exit code -9): the machine cannot move" in server.output
+    assert "Traceback" not in server.output  # and it shut down cleanly

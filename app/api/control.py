@@ -99,7 +99,10 @@ def _accepted(console: Console, command: Command) -> CommandAccepted:
 
 
 @router.post(
-    "/run/hold", status_code=202, response_model=CommandAccepted, responses=responses(401, 403, 409)
+    "/run/hold",
+    status_code=202,
+    response_model=CommandAccepted,
+    responses=responses(401, 403, 409, 503),
 )
 def hold(console: ConsoleDep, role: InstructorRole) -> CommandAccepted:
     """Keep the present G until resume (during spin-up or the profile)."""
@@ -111,7 +114,7 @@ def hold(console: ConsoleDep, role: InstructorRole) -> CommandAccepted:
     "/run/resume",
     status_code=202,
     response_model=CommandAccepted,
-    responses=responses(401, 403, 409),
+    responses=responses(401, 403, 409, 503),
 )
 def resume(console: ConsoleDep, role: InstructorRole) -> CommandAccepted:
     """Continue the profile after a hold."""
@@ -120,7 +123,10 @@ def resume(console: ConsoleDep, role: InstructorRole) -> CommandAccepted:
 
 
 @router.post(
-    "/run/abort", status_code=202, response_model=CommandAccepted, responses=responses(401, 409)
+    "/run/abort",
+    status_code=202,
+    response_model=CommandAccepted,
+    responses=responses(401, 409, 503),
 )
 def abort(
     console: ConsoleDep, role: AnyRole, request: Annotated[StopRequest | None, Body()] = None
@@ -134,7 +140,7 @@ def abort(
 
 
 @router.post(
-    "/run/estop", status_code=202, response_model=CommandAccepted, responses=responses(401)
+    "/run/estop", status_code=202, response_model=CommandAccepted, responses=responses(401, 503)
 )
 def estop(
     console: ConsoleDep, role: AnyRole, request: Annotated[StopRequest | None, Body()] = None
@@ -149,7 +155,7 @@ def estop(
     "/run/reset",
     status_code=202,
     response_model=CommandAccepted,
-    responses=responses(401, 403, 409),
+    responses=responses(401, 403, 409, 503),
 )
 def reset(console: ConsoleDep, role: InstructorRole) -> CommandAccepted:
     """Leave estop or fault once the arm is at rest (not in DESIGN.md's list: the dashboard

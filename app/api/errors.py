@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict
 
 from app.catalog import ProfileIsBuiltin
 from app.console import ConsoleUnavailable, StartRefused
+from app.motion import MotionUnavailable
 from app.runner import RunRefused
 from app.store import RunAlreadyEnded, StoreError, UnknownProfile, UnknownRun
 from core.errors import InvalidInput, Issue
@@ -124,7 +125,7 @@ def install_error_handlers(app: FastAPI) -> None:
         app.add_exception_handler(kind, not_found)
     for kind in (RunRefused, RunAlreadyEnded, ProfileIsBuiltin):
         app.add_exception_handler(kind, conflict)
-    for kind in (StoreError, ConsoleUnavailable):
+    for kind in (StoreError, ConsoleUnavailable, MotionUnavailable):
         app.add_exception_handler(kind, unavailable)
     app.add_exception_handler(UploadTooLarge, too_large)
     app.add_exception_handler(UnsupportedUpload, unsupported)

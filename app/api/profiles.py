@@ -90,7 +90,7 @@ def delete_profile(profile_id: str, console: ConsoleDep, _: InstructorRole) -> R
 
 
 @router.post(
-    "/{profile_id}/plan", response_model=PlanResult, responses=responses(401, 403, 404, 422)
+    "/{profile_id}/plan", response_model=PlanResult, responses=responses(401, 403, 404, 422, 503)
 )
 def plan_profile(profile_id: str, console: ConsoleDep, _: InstructorRole) -> PlanResult:
     """Plan the profile from where the machine is: the pre-flight report (feasible or not, with
