@@ -211,7 +211,7 @@ class Console:
             self._awaited = None
 
     def _on_event(self, event: RunEvent) -> None:
-        # Loop thread: only flags.
+        # Receiving thread: only flags.
         if event.kind == "started" and event.run_id == self._awaited:
             self._taken.set()
 

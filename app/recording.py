@@ -1,10 +1,10 @@
 """Runs into the store: every frame of a run to its recorder, its outcome to its record.
 
 The console creates the run record and its `Recorder` before the run starts (`prepare`). Then:
-- in the loop thread, the runner's "started" event makes that recorder the active one and its
-  "ended" event clears it, so exactly the run's frames (from its first tick to the tick the arm is
-  at rest) reach `Recorder.append`, which is O(1) and never blocks. The event listener otherwise
-  only enqueues the event;
+- in the thread that receives the motion process's frames, the runner's "started" event makes
+  that recorder the active one and its "ended" event clears it, so exactly the run's frames (from
+  its first tick to the tick the arm is at rest) reach `Recorder.append`, which is O(1) and never
+  blocks. The event listener otherwise only enqueues the event;
 - a worker thread takes the events from the queue and does every store call: on "ended" it
   closes the recorder and stores the outcome with who stopped the run and why (the "aborted",
   "estopped" or "faulted" event that matches the outcome); between events it turns a recorder's
@@ -53,7 +53,7 @@ class Recording:
         self._recorders: dict[int, Recorder] = {}
         """Open recorders by run id: added by `prepare`, removed when their run is closed."""
         self._active: Recorder | None = None
-        """The recorder of the run the loop is playing (rebound in the loop thread only)."""
+        """The recorder of the run the loop is playing (rebound in the receiving thread only)."""
         self._events: queue.SimpleQueue[RunEvent | None] = queue.SimpleQueue()
         self._stops: dict[int, dict[str, RunEvent]] = {}
         self._thread = threading.Thread(target=self._work, name="run-recording", daemon=True)
@@ -110,7 +110,7 @@ class Recording:
                 reason="the console stopped during the run",
             )
 
-    # Loop thread.
+    # The thread that receives frames and events (`MotionProcess`): nothing here may wait.
 
     def _sink(self, frame) -> None:
         recorder = self._active

@@ -129,7 +129,7 @@ class Watchdog:
             self._thread = None
 
     def _on_event(self, event: RunEvent) -> None:
-        # Loop thread: a run that ended is no longer watched. Attribute writes only, no waiting.
+        # Receiving thread: a run that ended is no longer watched. Attribute writes, no waiting.
         if event.kind == "ended" and event.run_id == self._run_id:
             self._console = self._run_id = None
 

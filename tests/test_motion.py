@@ -15,7 +15,7 @@ from multiprocessing.connection import Connection
 import pytest
 
 from app.motion import MotionProcess, MotionUnavailable
-from app.motion._wire import CONSOLE_SILENCE_S, Call, Reply, Setup
+from app.motion._wire import CONSOLE_SILENCE_S, Call, LogRecord, Reply, Setup
 from app.runner import RunEvent, RunRefused
 from app.telemetry import Frame
 from core.library import builtin
@@ -134,13 +134,11 @@ def _is_zombie(pid: int) -> bool:
 class StandIn:
     """The console's side of the wire, written out: a console that can misbehave on purpose."""
 
-    def __init__(self) -> None:
+    def __init__(self, program: tuple[str, ...] = (sys.executable, "-m", "app.motion")) -> None:
         control, theirs_control = socket.socketpair()
         stream, theirs_stream = socket.socketpair()
         fds = (theirs_control.fileno(), theirs_stream.fileno())
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "app.motion", *map(str, fds)], pass_fds=fds, cwd=REPO
-        )
+        self.proc = subprocess.Popen([*program, *map(str, fds)], pass_fds=fds, cwd=REPO)
         theirs_control.close()
         theirs_stream.close()
         self.control = Connection(control.detach())
@@ -228,3 +226,40 @@ def test_sigterm_and_ctrl_c_do_not_drop_the_arm_the_console_decides():
     finally:
         console.call("stop")
         assert console.proc.wait(5.0) == 0
+
+
+def test_a_motion_process_that_cannot_start_is_reported_with_its_own_words(monkeypatch):
+    monkeypatch.setattr(sys, "executable", "/bin/sh")  # `sh -m app.motion ...`: not Python
+    motion = MotionProcess(CFS, time_scale=SCALE)
+    with pytest.raises(MotionUnavailable, match=r"^the motion process did not start: .*\S"):
+        motion.start()
+    assert not motion.running and motion.pid is None
+
+
+# The motion process with a loop that fails after 100 ticks (a bug in the loop itself, which the
+# runner's fail-safe tick cannot catch).
+FAILING_LOOP = """
+import sys
+from app import realtime
+from app.motion._host import main
+tick = realtime.RealtimeLoop._tick_until_stopped
+def failing(self, collector):
+    step = self.runner.step
+    def counted():
+        if self.runner.latest is not None and self.runner.latest.seq >= 100:
+            raise RuntimeError("a bug in the loop")
+        return step()
+    self.runner.step = counted
+    tick(self, collector)
+realtime.RealtimeLoop._tick_until_stopped = failing
+raise SystemExit(main(sys.argv[1:]))
+"""
+
+
+def test_a_motion_process_whose_loop_dies_ends_and_says_why():
+    console = StandIn(program=(sys.executable, "-c", FAILING_LOOP))
+    console.read_to_end(10.0)
+    assert console.proc.wait(5.0) == 1
+    logged = [i.message for i in console.items if isinstance(i, LogRecord)]
+    assert "the real-time loop has stopped: the motion process ends" in logged
+    assert console.frames()[-1].seq == 100  # the last frame before the failing tick

@@ -186,13 +186,14 @@ class MotionProcess:
         )
 
     def start(self) -> None:
-        """Start the motion process and wait until its loop ticks. MotionUnavailable if not."""
+        """Start the motion process and wait until its loop has started. MotionUnavailable if
+        it does not."""
         if self._process is not None:
             return
         control, control_theirs = socket.socketpair()
         stream, stream_theirs = socket.socketpair()
         fds = (control_theirs.fileno(), stream_theirs.fileno())
-        env = {k: v for k, v in os.environ.items() if not k.endswith("_TOKEN")}
+        env = {k: v for k, v in os.environ.items() if not k.endswith("_TOKEN")}  # not its business
         self._process = subprocess.Popen(
             [sys.executable, "-m", "app.motion", *map(str, fds)],
             pass_fds=fds,
@@ -210,6 +211,7 @@ class MotionProcess:
                 raise EOFError
             conn.recv()
         except (EOFError, OSError):
+            stream.close()
             self._process.kill()
             why = self._process.communicate(timeout=STOP_TIMEOUT_S)[1].decode(errors="replace")
             self._process = None

@@ -33,6 +33,9 @@ log = logging.getLogger("app.motion")
 MAX_PENDING_FRAMES = 2000
 """Frames kept for a console that stopped reading (10 s); newer ones are dropped, not queued."""
 
+WATCH_S = 0.1
+"""How often the command thread looks at the loop and the console's silence between calls."""
+
 REST_WAIT_S = 600.0
 """How long a motion process whose console is gone waits for the arm to come to rest."""
 
@@ -88,27 +91,30 @@ class Host:
         self._stopping = threading.Event()
         self._sender = threading.Thread(target=self._send, name="motion-sender", daemon=True)
 
-    def serve(self, control: Connection) -> None:
-        """Answer calls until the console says stop or is gone."""
+    def serve(self, control: Connection) -> int:
+        """Answer calls until the console says stop or is gone (0), or the loop has died (1)."""
         self.loop.start()
         self._sender.start()
         try:
             control.send(Reply(0, "ok", "ready"))
-            silent = False
-            while True:
-                if not control.poll(CONSOLE_SILENCE_S):
-                    if not silent:
+            heard, silent = time.monotonic(), False
+            while self.loop.running:
+                if not control.poll(WATCH_S):
+                    if not silent and time.monotonic() - heard >= CONSOLE_SILENCE_S:
                         self._abort(f"the console did not call for {CONSOLE_SILENCE_S:g} s")
-                    silent = True
+                        silent = True
                     continue
-                silent = False
+                heard, silent = time.monotonic(), False
                 call: Call = control.recv()
                 control.send(self._answer(call))
                 if call.name == "stop":
-                    return
+                    return 0
+            log.error("the real-time loop has stopped: the motion process ends")
+            return 1
         except (EOFError, OSError):
             self._abort("the console's process ended")
             self._wait_for_rest()
+            return 0
         finally:
             self.loop.stop()
             self._stopping.set()
@@ -186,5 +192,4 @@ def main(argv: list[str]) -> int:
     # collections, which would otherwise traverse these 36,000 objects for 8-11 ms: missed ticks.
     gc.collect()
     gc.freeze()
-    host.serve(control)
-    return 0
+    return host.serve(control)
