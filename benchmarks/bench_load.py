@@ -3,7 +3,9 @@ clients polling GET /api/run, and a 3D-view client, during back-to-back runs for
 
 Prints the real-time loop's lateness and overruns (the loop's own statistics over the last minute,
 sampled every 10 s), whether the normal clients saw any gap in the frame sequence, and the resident
-memory of the server and its motion process every 10 s (it should stay flat). Nothing is asserted.
+memory of the server and its motion process every 10 s (it should stay flat), and the CPU time a
+hypervisor took from the machine meanwhile (on a virtual machine, the loop's stalls come with it).
+Nothing is asserted.
 
 Run: python benchmarks/bench_load.py [seconds] [clients] [stalled] [pollers]
 """
@@ -30,6 +32,12 @@ from bench_telemetry import (
     view_client,
 )
 from websockets.asyncio.client import connect
+
+
+def steal_ms() -> float:
+    """CPU time the hypervisor has taken from this (virtual) machine since boot, all CPUs, ms."""
+    fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+    return int(fields[8]) * 1e3 / os.sysconf("SC_CLK_TCK")
 
 
 def rss_mb(pid: int) -> float:
@@ -84,6 +92,7 @@ async def load(port: int, pid: int, seconds: float, clients: int, stalled: int, 
     async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", headers=headers) as api:
         motion = motion_pid(pid)
         cpu_before, motion_before, wall = cpu_seconds(pid), cpu_seconds(motion), time.monotonic()
+        steal_before = steal_ms()
         tasks = [
             *(telemetry_client(port, until, delays[i], gaps) for i in range(normal)),
             *(stalled_client(port, until) for _ in range(stalled)),
@@ -96,6 +105,7 @@ async def load(port: int, pid: int, seconds: float, clients: int, stalled: int, 
         wall = time.monotonic() - wall
         server_cpu = (cpu_seconds(pid) - cpu_before) / wall
         motion_cpu = (cpu_seconds(motion) - motion_before) / wall
+        stolen = steal_ms() - steal_before
         final = (await api.get("/api/health")).json()["loop"]
         await api.post("/api/run/abort", json={"reason": "benchmark over"})
     print(
@@ -121,6 +131,8 @@ async def load(port: int, pid: int, seconds: float, clients: int, stalled: int, 
         f"polls {polls[0]}; CPU server {server_cpu:.2f}, motion process {motion_cpu:.2f} of "
         f"{os.cpu_count()} cores"
     )
+    # A loop whose virtual CPU the hypervisor takes away cannot tick, whatever its priority.
+    print(f"hypervisor steal during the run: {stolen:.0f} ms of CPU time (/proc/stat)")
 
 
 def main() -> None:
