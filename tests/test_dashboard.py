@@ -437,7 +437,8 @@ def test_a_run_streams_live_charts_and_the_abort_button_stops_it(tab, api, long_
     assert "simulation" in running["loop"]["scheduling"]
     # The page's heartbeats keep the watched run going past the watchdog's time-out.
     time.sleep(WATCHDOG_S * 1.5)
-    assert api.get("/api/run").json()["state"] == "running"
+    state = api.get("/api/run").json()["state"]
+    assert state == "running", api.get(f"/api/runs/{run_id}").json()["run"]
     tab.shot("run_live")
 
     tab.page.click("#hold")

@@ -4,7 +4,9 @@ One interpreter lets one thread run Python at a time. In the console's process t
 threads (50 telemetry clients, polling, the 3D view) held that lock for up to 12 ms at a stretch,
 and the loop, however high its operating-system priority, waited: a missed 5 ms tick. In a process
 of its own the loop shares its interpreter only with its command and sender threads, which hold
-the lock for microseconds.
+the lock for microseconds and run at real-time priority too (`HELPER_PRIORITY`), so that nothing
+but the loop can take the CPU from them while they hold it. Its start-up objects are frozen for
+the garbage collector, whose full collections (owned by the loop) would otherwise take 8-11 ms.
 
     console process                                 motion process (`python -m app.motion`)
     RemoteRunner  --control: calls and replies-->   command thread -> Runner commands
