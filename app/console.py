@@ -113,13 +113,12 @@ class Console:
         """Abort an active run and give it `shutdown_grace_s` to come to rest; then stop. A run
         still going is recorded as interrupted."""
         try:
-            aborting = self.runner.abort("the console is shutting down", by="console")
+            if self.runner.abort("the console is shutting down", by="console"):
+                end = time.monotonic() + self.config.shutdown_grace_s
+                while self.runner.state == "running" and time.monotonic() < end:
+                    time.sleep(0.02)
         except MotionUnavailable:
-            aborting = False  # the motion process is gone: nothing is left to stop
-        if aborting:
-            end = time.monotonic() + self.config.shutdown_grace_s
-            while self.runner.state == "running" and time.monotonic() < end:
-                time.sleep(0.02)
+            pass  # gone or not answering: it aborts by itself once this process has ended
         self.watchdog.stop()
         self.loop.stop()
         if self.view is not None:

@@ -115,6 +115,18 @@ def test_a_motion_process_that_dies_leaves_a_console_that_says_so(motion):
     assert motion.timing().scheduling.startswith("not running: the motion process ended")
 
 
+def test_a_motion_process_that_does_not_answer_is_not_taken_for_gone(motion):
+    os.kill(motion.pid, signal.SIGSTOP)  # there, but not answering (a stuck machine)
+    try:
+        with pytest.raises(MotionUnavailable, match="did not answer state within 2 s"):
+            motion.runner.state  # noqa: B018 (the property makes the call)
+        assert not motion.runner.gone and motion.running
+    finally:
+        os.kill(motion.pid, signal.SIGCONT)
+    wait_for(lambda: motion.runner.state == "idle", what="answers again")  # late replies skipped
+    assert motion.runner.run_info is None
+
+
 def test_stop_ends_the_process_and_its_threads():
     motion = MotionProcess(CFS, time_scale=SCALE)
     motion.start()

@@ -69,9 +69,9 @@ class _Link:
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0 or not self._conn.poll(remaining):
-                raise MotionUnavailable(
-                    f"the motion process did not answer {name} within {CALL_TIMEOUT_S:g} s"
-                )
+                late = f"the motion process did not answer {name} within {CALL_TIMEOUT_S:g} s"
+                log.warning("%s", late)
+                raise MotionUnavailable(late)
             reply: Reply = self._conn.recv()
             if reply.id == call_id:  # an older one answers a call that was given up on
                 return reply
@@ -102,19 +102,20 @@ class RemoteRunner(FrameSource):
         return link.call(name, *args, **kwargs)
 
     @property
+    def gone(self) -> bool:
+        """The motion process is not running (never started, stopped, or ended)."""
+        link = self._link
+        return link is None or link.lost is not None
+
+    @property
     def state(self) -> RunState:
-        """ "fault" while the motion process cannot be reached: nothing can be commanded."""
-        try:
-            return self._call("state")  # type: ignore[return-value]
-        except MotionUnavailable:
-            return "fault"
+        """`fault` once the motion process is gone: nothing can be commanded. One that is there but
+        slow to answer raises MotionUnavailable: its run may well go on."""
+        return "fault" if self.gone else self._call("state")  # type: ignore[return-value]
 
     @property
     def run_info(self) -> RunInfo | None:
-        try:
-            return self._call("run_info")  # type: ignore[return-value]
-        except MotionUnavailable:
-            return None
+        return None if self.gone else self._call("run_info")  # type: ignore[return-value]
 
     def position(self) -> tuple[float, ...]:
         """The drives' actual joint positions, rad."""
