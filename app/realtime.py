@@ -82,12 +82,17 @@ class LoopTiming:
     """How the operating system schedules the loop thread: "SCHED_FIFO 10", or "normal" and why."""
 
 
+def check_time_scale(time_scale: float) -> None:
+    """ValueError unless `time_scale` (simulated seconds per wall second) is a positive number."""
+    if not (time_scale > 0 and np.isfinite(time_scale)):
+        raise ValueError(f"time_scale = {time_scale!r}: must be a positive number")
+
+
 class RealtimeLoop:
     """Ticks a runner on its own thread. `time_scale` > 1 runs faster than the wall clock."""
 
     def __init__(self, runner: Runner, *, time_scale: float = 1.0) -> None:
-        if not (time_scale > 0 and np.isfinite(time_scale)):
-            raise ValueError(f"time_scale = {time_scale!r}: must be a positive number")
+        check_time_scale(time_scale)
         self.runner = runner
         self.period = runner.dt / time_scale
         self._lateness = np.zeros(WINDOW)

@@ -21,18 +21,11 @@ from app.telemetry import Frame
 from core.library import builtin
 from core.machine import load_machine
 from core.planner import plan
+from tests.service_harness import REPO, wait_for
 
 CFS = load_machine("cfs")
 ROR9_PLAN = plan(builtin("ror-9g"), CFS)
 SCALE = 20.0
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def wait_for(predicate, timeout=10.0, what=""):
-    end = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < end, f"timed out waiting for {what}"
-        time.sleep(0.01)
 
 
 @pytest.fixture
@@ -133,14 +126,9 @@ def test_stop_ends_the_process_and_its_threads():
     pid = motion.pid
     motion.stop()
     assert not motion.running and motion.pid is None
-    assert not os.path.exists(f"/proc/{pid}") or _is_zombie(pid)
+    assert not os.path.exists(f"/proc/{pid}")  # ended and reaped
     with pytest.raises(MotionUnavailable, match="not running"):
         motion.runner.hold(by="instructor")
-
-
-def _is_zombie(pid: int) -> bool:
-    with open(f"/proc/{pid}/stat") as stat:
-        return stat.read().split(")")[1].split()[0] == "Z"
 
 
 class StandIn:

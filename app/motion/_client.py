@@ -14,11 +14,9 @@ import time
 from dataclasses import replace
 from multiprocessing.connection import Connection
 
-import numpy as np
-
 from app.fanout import FrameSource
 from app.motion._wire import PING_INTERVAL_S, Call, LogRecord, Reply, Setup
-from app.realtime import LoopTiming
+from app.realtime import LoopTiming, check_time_scale
 from app.runner import RunEvent, RunInfo, RunRefused
 from app.telemetry import Frame, RunState
 from core.machine import Machine
@@ -163,8 +161,7 @@ class MotionProcess:
     `RealtimeLoop` would (start, stop, running, timing) and `runner` where the `Runner` would."""
 
     def __init__(self, machine: Machine, *, time_scale: float = 1.0) -> None:
-        if not (time_scale > 0 and np.isfinite(time_scale)):
-            raise ValueError(f"time_scale = {time_scale!r}: must be a positive number")
+        check_time_scale(time_scale)  # here, not only in the motion process: before it starts
         self.runner = RemoteRunner(machine)
         self.time_scale = time_scale
         self._process: subprocess.Popen | None = None
@@ -179,12 +176,7 @@ class MotionProcess:
 
     @property
     def running(self) -> bool:
-        return (
-            self._process is not None
-            and self._process.poll() is None
-            and self._link is not None
-            and self._link.lost is None
-        )
+        return self._process is not None and self._process.poll() is None and not self.runner.gone
 
     def start(self) -> None:
         """Start the motion process and wait until its loop has started. MotionUnavailable if
@@ -253,11 +245,8 @@ class MotionProcess:
 
     def timing(self) -> LoopTiming:
         """The loop's timing; while the motion process cannot answer, the last figures and why."""
-        link = self._link
         try:
-            if link is None:
-                raise MotionUnavailable("the motion process is not running")
-            timing = link.call("timing")
+            timing = self.runner._call("timing")
         except MotionUnavailable as exc:
             return replace(self._last_timing, scheduling=f"not running: {exc}")
         assert isinstance(timing, LoopTiming)
